@@ -1,0 +1,361 @@
+"""The parking environment: pure ``reset`` / ``step`` over :class:`State`, and a thin ``Env`` wrapper.
+
+Observation (``f32[obs_dim]``, ``obs_dim = 9 + n_rays + grid_size**2``), in this order:
+
+====================  =========================================================================
+slice                 content
+====================  =========================================================================
+``[0:2]``             target rear-axle position (car centred in the spot) in the car frame, / 10 m
+``[2:4]``             cos, sin of the heading error ``yaw - spot_yaw``
+``[4]``               signed speed / ``max_speed``
+``[5]``               steering angle / ``max_steer``
+``[6]``               distance footprint centre -> spot centre, / 10 m
+``[7:9]``             spot length / car length, spot width / car width
+``[9:9+R]``           LiDAR ranges / ``lidar_range`` (R = ``n_rays``)
+``[9+R:]``            ego occupancy grid (``grid_size x grid_size``, row-major, forward-major)
+====================  =========================================================================
+
+Action: ``f32[2]`` in [-1, 1]: ``(steer, throttle)``; see :mod:`jaxpark.vehicle`. NaN components
+count as 0 (``info["nan_actions"]`` counts such steps), out-of-range values are clipped.
+
+Reward (weights in :class:`RewardConfig`)::
+
+    - w_distance * dist - w_heading * |yaw error| - w_collision * collision - w_time
+    + w_progress * (dist_before - dist) + w_heading_progress * (|err_before| - |err|)
+    + w_success * strict_success
+
+Termination: ``terminated`` on strict success or collision, ``truncated`` when ``steps`` reaches
+``max_steps``; ``done = terminated | truncated``. A ``step`` from a done state ignores the action
+and returns the first state of a **freshly sampled** lot (reward 0, not done): transitions out of
+a done state are resets, not experience. ``info`` holds ``success`` (strict), ``loose_success``,
+``collision``, ``terminated``, ``truncated``, ``steps``, ``lidar`` (metres), ``nan_actions``,
+``dist`` (m) and ``yaw_error`` (rad).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxpark import geometry, scenarios, sensors
+from jaxpark.cases import Case, pad_case
+from jaxpark.vehicle import Car, VehicleState, bicycle_step, car_preset, sanitize_action
+
+OBS_HEAD = 9
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardConfig:
+    """Reward weights: the paper's four terms, then the named shaping terms."""
+
+    distance: float = 0.01
+    heading: float = 0.01
+    collision: float = 10.0
+    time: float = 0.01
+    progress: float = 1.0
+    heading_progress: float = 0.5
+    success: float = 10.0
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines an environment; ``jaxpark.make(**fields)`` overrides any of them."""
+
+    scenario: str = "perpendicular"
+    car: str = "default"                 # car preset: "default" or "tpcap"
+    lot_width: float = 20.0
+    lot_height: float = 20.0
+    dt: float = 0.1                      # s
+    max_speed: float = 2.5               # m/s
+    max_accel: float = 2.0               # m/s^2
+    max_steps: int = 1000
+    n_rays: int = 64
+    lidar_range: float = 10.0            # m
+    lidar_noise: float = 0.05            # m, std of the Gaussian noise on each hit
+    grid_size: int = 16
+    grid_cell: float = 1.0               # m
+    max_obstacles: int = 0               # 0: the scenario's own capacity
+    max_moving: int = 0
+    strict_yaw_deg: float = 5.0
+    strict_speed: float = 0.2            # m/s
+    loose_distance: float = 0.5          # m
+    loose_yaw_deg: float = 10.0
+    reward: RewardConfig = RewardConfig()
+
+
+@struct.dataclass
+class RewardWeights:
+    distance: jnp.ndarray
+    heading: jnp.ndarray
+    collision: jnp.ndarray
+    time: jnp.ndarray
+    progress: jnp.ndarray
+    heading_progress: jnp.ndarray
+    success: jnp.ndarray
+
+
+@struct.dataclass
+class EnvParams:
+    """Environment parameters: arrays (vmappable) plus the static, shape-determining fields."""
+
+    car: Car
+    lot: jnp.ndarray
+    dt: jnp.ndarray
+    max_speed: jnp.ndarray
+    max_accel: jnp.ndarray
+    max_steps: jnp.ndarray
+    lidar_range: jnp.ndarray
+    lidar_noise: jnp.ndarray
+    grid_cell: jnp.ndarray
+    strict_yaw: jnp.ndarray
+    strict_speed: jnp.ndarray
+    loose_distance: jnp.ndarray
+    loose_yaw: jnp.ndarray
+    reward: RewardWeights
+    scenario: str = struct.field(pytree_node=False, default="perpendicular")
+    n_rays: int = struct.field(pytree_node=False, default=64)
+    grid_size: int = struct.field(pytree_node=False, default=16)
+    max_obstacles: int = struct.field(pytree_node=False, default=12)
+    max_moving: int = struct.field(pytree_node=False, default=0)
+
+    @property
+    def obs_dim(self) -> int:
+        return OBS_HEAD + self.n_rays + self.grid_size ** 2
+
+
+def make_params(config: EnvConfig) -> EnvParams:
+    """Validates an :class:`EnvConfig` and turns it into :class:`EnvParams`."""
+    scenarios.generator(config.scenario)  # raises on an unknown name
+    checks = {"dt": config.dt, "max_speed": config.max_speed, "max_accel": config.max_accel,
+              "lidar_range": config.lidar_range, "grid_cell": config.grid_cell, "lot_width": config.lot_width,
+              "lot_height": config.lot_height}
+    for key, value in checks.items():
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"env config {key} must be a positive number, got {value}")
+    for key in ("max_steps", "n_rays", "grid_size"):
+        if getattr(config, key) < 1:
+            raise ValueError(f"env config {key} must be at least 1, got {getattr(config, key)}")
+    if not (math.isfinite(config.lidar_noise) and config.lidar_noise >= 0):
+        raise ValueError(f"env config lidar_noise must be >= 0, got {config.lidar_noise}")
+    own_static, own_moving = scenarios.CAPACITY[config.scenario]
+    f = lambda v: jnp.asarray(v, jnp.float32)
+    return EnvParams(
+        car=car_preset(config.car), lot=f([config.lot_width, config.lot_height]), dt=f(config.dt),
+        max_speed=f(config.max_speed), max_accel=f(config.max_accel),
+        max_steps=jnp.asarray(config.max_steps, jnp.int32), lidar_range=f(config.lidar_range),
+        lidar_noise=f(config.lidar_noise), grid_cell=f(config.grid_cell),
+        strict_yaw=f(math.radians(config.strict_yaw_deg)), strict_speed=f(config.strict_speed),
+        loose_distance=f(config.loose_distance), loose_yaw=f(math.radians(config.loose_yaw_deg)),
+        reward=RewardWeights(**{k: f(v) for k, v in dataclasses.asdict(config.reward).items()}),
+        scenario=config.scenario, n_rays=config.n_rays, grid_size=config.grid_size,
+        max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving))
+
+
+@struct.dataclass
+class State:
+    """One lot being driven. ``case`` is the lot as it started; ``moving`` the moving boxes now."""
+
+    vehicle: VehicleState
+    case: Case
+    moving: jnp.ndarray
+    obs: jnp.ndarray
+    reward: jnp.ndarray
+    done: jnp.ndarray
+    key: jnp.ndarray
+    info: dict[str, Any]
+
+
+# ---------------------------------------------------------------------------------------------
+# Pieces of the step.
+
+def parking_errors(car: Car, vehicle: VehicleState, spot):
+    """``(dist, yaw_error, inside)``: footprint-centre distance to the spot centre (m), wrapped
+    heading error (rad) and whether all four footprint corners lie in the spot."""
+    foot = car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
+    dist = jnp.hypot(foot[0] - spot[0], foot[1] - spot[1])
+    yaw_error = geometry.wrap_angle(vehicle.yaw - spot[2])
+    return dist, yaw_error, geometry.box_inside_box(foot, spot)
+
+
+def in_collision(car: Car, vehicle: VehicleState, case: Case, moving):
+    """True when the footprint leaves the lot or overlaps a static or moving box."""
+    foot = car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
+    hit = geometry.box_outside_lot(foot, case.lot[0], case.lot[1])
+    hit |= jnp.any(geometry.boxes_overlap(foot, case.obstacles) & case.obstacle_mask)
+    hit |= jnp.any(geometry.boxes_overlap(foot, moving[:, :5]) & case.moving_mask)
+    return hit
+
+
+def move_obstacles(moving, lot, dt):
+    """Advances moving boxes ``f32[M, 7]`` by ``dt``; a velocity component flips when the centre
+    would leave the lot (reflection off the walls). Yaw is kept."""
+    vel = moving[:, 5:7]
+    ahead = moving[:, :2] + vel * dt
+    vel = jnp.where((ahead < 0.0) | (ahead > lot), -vel, vel)
+    return moving.at[:, :2].add(vel * dt).at[:, 5:7].set(vel)
+
+
+def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key):
+    """The observation vector (see the module docstring) and the LiDAR ranges in metres."""
+    car, spot = case.car, case.spot
+    foot = car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
+    boxes = jnp.concatenate([case.obstacles, moving[:, :5]])
+    mask = jnp.concatenate([case.obstacle_mask, case.moving_mask])
+    ranges = sensors.lidar(foot[0], foot[1], vehicle.yaw, boxes, mask, case.lot, params.n_rays,
+                           params.lidar_range, params.lidar_noise, key)
+    grid = sensors.occupancy_grid(foot[0], foot[1], vehicle.yaw, boxes, mask, case.lot,
+                                  params.grid_size, params.grid_cell)
+    tx, ty = car.rear_axle_from_center(spot[0], spot[1], spot[2])
+    c, s = jnp.cos(vehicle.yaw), jnp.sin(vehicle.yaw)
+    dx, dy = tx - vehicle.x, ty - vehicle.y
+    dist, yaw_error, _ = parking_errors(car, vehicle, spot)
+    head = jnp.stack([
+        (dx * c + dy * s) / 10.0, (-dx * s + dy * c) / 10.0, jnp.cos(yaw_error), jnp.sin(yaw_error),
+        vehicle.v / params.max_speed, vehicle.steer / car.max_steer, dist / 10.0,
+        spot[3] / car.length, spot[4] / car.width])
+    return jnp.concatenate([head, ranges / params.lidar_range, grid.reshape(-1)]), ranges
+
+
+def _first_state(params: EnvParams, case: Case, key) -> State:
+    """The state at the start of ``case``, not done, reward 0; ``obs`` not yet filled in."""
+    x, y, yaw = case.start[0], case.start[1], case.start[2]
+    zero = jnp.zeros((), jnp.float32)
+    vehicle = VehicleState(x=x, y=y, yaw=yaw, v=zero, steer=zero)
+    dist, yaw_error, _ = parking_errors(case.car, vehicle, case.spot)
+    false = jnp.zeros((), bool)
+    info = {"success": false, "loose_success": false, "collision": false, "terminated": false,
+            "truncated": false, "steps": jnp.zeros((), jnp.int32),
+            "lidar": jnp.zeros((params.n_rays,), jnp.float32), "nan_actions": jnp.zeros((), jnp.int32),
+            "dist": dist, "yaw_error": yaw_error}
+    return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
+                 reward=zero, done=false, key=key, info=info)
+
+
+def _observed(params: EnvParams, state: State, key) -> State:
+    """``state`` with its observation and LiDAR ranges computed."""
+    obs, ranges = observe(params, state.vehicle, state.case, state.moving, key)
+    return state.replace(obs=obs, info={**state.info, "lidar": ranges})
+
+
+def sample_lot(params: EnvParams, key, capacity: tuple[int, int] | None = None) -> Case:
+    """A fresh random lot of ``params.scenario`` with the env's car, padded to ``capacity``."""
+    capacity = capacity or (params.max_obstacles, params.max_moving)
+    return pad_case(scenarios.generator(params.scenario)(key, params.car, params.lot), *capacity).strip()
+
+
+def reset(params: EnvParams, key) -> State:
+    """The first state of a freshly sampled random lot."""
+    k_lot, k_obs, k_state = jax.random.split(key, 3)
+    return _observed(params, _first_state(params, sample_lot(params, k_lot), k_state), k_obs)
+
+
+def reset_to(params: EnvParams, case: Case, key) -> State:
+    """The first state of a given case (padded to at least the env's obstacle capacity)."""
+    n, m = case.capacity
+    case = pad_case(case.strip(), max(n, params.max_obstacles), max(m, params.max_moving))
+    k_obs, k_state = jax.random.split(key)
+    return _observed(params, _first_state(params, case, k_state), k_obs)
+
+
+def _advance(params: EnvParams, state: State, action) -> State:
+    """One simulation step of a running episode; ``obs`` not yet updated."""
+    action, had_nan = sanitize_action(action)
+    case, car = state.case, state.case.car
+    vehicle = bicycle_step(car, state.vehicle, action, params.dt, params.max_speed, params.max_accel)
+    moving = move_obstacles(state.moving, case.lot, params.dt)
+    collision = in_collision(car, vehicle, case, moving)
+    dist, yaw_error, inside = parking_errors(car, vehicle, case.spot)
+    abs_err = jnp.abs(yaw_error)
+    strict = inside & (abs_err <= params.strict_yaw) & (jnp.abs(vehicle.v) <= params.strict_speed) & ~collision
+    loose = (dist <= params.loose_distance) & (abs_err <= params.loose_yaw) & ~collision
+    steps = state.info["steps"] + 1
+    terminated = strict | collision
+    truncated = (steps >= params.max_steps) & ~terminated
+    w = params.reward
+    reward = (-w.distance * dist - w.heading * abs_err - w.collision * collision - w.time
+              + w.progress * (state.info["dist"] - dist)
+              + w.heading_progress * (jnp.abs(state.info["yaw_error"]) - abs_err)
+              + w.success * strict)
+    info = {"success": strict, "loose_success": loose, "collision": collision, "terminated": terminated,
+            "truncated": truncated, "steps": steps, "lidar": state.info["lidar"],
+            "nan_actions": state.info["nan_actions"] + had_nan.astype(jnp.int32), "dist": dist,
+            "yaw_error": yaw_error}
+    return state.replace(vehicle=vehicle, moving=moving, reward=reward.astype(jnp.float32),
+                         done=terminated | truncated, info=info)
+
+
+def step(params: EnvParams, state: State, action) -> State:
+    """Advances a state by one ``dt`` under ``action`` (``f32[2]``); auto-resets a done state.
+
+    From a done state the action is ignored and the first state of a freshly sampled lot (same
+    obstacle capacity) is returned. Only one observation is computed per call: both branches are
+    cheap to simulate, and the expensive sensors run once on the branch that is selected.
+    """
+    key, k_lot, k_obs = jax.random.split(state.key, 3)
+    fresh = _first_state(params, sample_lot(params, k_lot, state.case.capacity), key)
+    running = _advance(params, state, action).replace(key=key)
+    chosen = jax.tree_util.tree_map(lambda a, b: jnp.where(state.done, a, b), fresh, running)
+    return _observed(params, chosen, k_obs)
+
+
+class Env:
+    """A parking environment: ``params`` plus jitted ``reset`` / ``step`` / ``reset_to`` bound to it.
+
+    The methods are thin jitted closures over the pure functions of this module, so they can be
+    called directly, vmapped (``jax.vmap(env.step)(states, actions)``) or used inside other jitted
+    code. ``env.params`` can be replaced (``env.replace(params=...)``) or vmapped over with the pure
+    functions (``jax.vmap(jaxpark.step, in_axes=(0, 0, 0))``).
+    """
+
+    def __init__(self, params: EnvParams, config: EnvConfig | None = None):
+        self.params = params
+        self.config = config
+
+    @property
+    def obs_dim(self) -> int:
+        return self.params.obs_dim
+
+    action_dim = 2
+
+    def reset(self, key) -> State:
+        return _reset_jit(self.params, key)
+
+    def step(self, state: State, action) -> State:
+        return _step_jit(self.params, state, action)
+
+    def reset_to(self, case: Case, key) -> State:
+        return _reset_to_jit(self.params, case.strip(), key)
+
+    def sample_lot(self, key) -> Case:
+        return _sample_lot_jit(self.params, key)
+
+    def __repr__(self) -> str:
+        return f"Env(scenario={self.params.scenario!r}, obs_dim={self.obs_dim}, n_rays={self.params.n_rays}, grid={self.params.grid_size})"
+
+
+_reset_jit = jax.jit(reset)
+_step_jit = jax.jit(step)
+_reset_to_jit = jax.jit(reset_to)
+_sample_lot_jit = jax.jit(sample_lot)
+
+
+def make(scenario: str = "perpendicular", config: EnvConfig | None = None, **overrides) -> Env:
+    """An :class:`Env` for ``scenario`` ("parallel", "perpendicular" or "mixed").
+
+    Keyword overrides set :class:`EnvConfig` fields (``lidar_noise=0.0``, ``n_rays=32``,
+    ``car="tpcap"``, ``max_steps=500``, ...); ``reward`` may be a dict of reward weights.
+    """
+    config = config or EnvConfig()
+    valid = {f.name for f in dataclasses.fields(EnvConfig)}
+    unknown = set(overrides) - valid
+    if unknown:
+        raise TypeError(f"jaxpark.make got unknown option(s) {sorted(unknown)}; valid options: {sorted(valid)}")
+    if isinstance(overrides.get("reward"), dict):
+        overrides["reward"] = dataclasses.replace(config.reward, **overrides["reward"])
+    config = dataclasses.replace(config, scenario=scenario, **overrides)
+    return Env(make_params(config), config)

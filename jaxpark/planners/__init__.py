@@ -1,0 +1,1 @@
+"""Classical planners: Reeds-Shepp curves and Hybrid A*."""

@@ -1,0 +1,311 @@
+"""Trajectories: the one result type of every planner, its CSV/JSON files, rollouts and checks.
+
+A :class:`Trajectory` holds arrays ``t, x, y, yaw, v, steer`` (``f64[T]``) sampled every ``dt``
+from the start pose (rear axle, DESIGN.md §6), plus ``success``, ``collision``, ``time_s`` (the
+planning wall time) and the ``method`` name. :func:`check_trajectory` verifies that a trajectory
+is drivable by the case's car, free of collisions (static, moving and walls, with sub-step
+interpolation) and ends parked.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import time
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxpark import geometry
+from jaxpark.cases import Case
+from jaxpark.env import EnvParams, _advance, _observed, move_obstacles, reset_to
+
+COLUMNS = ("t", "x", "y", "yaw", "v", "steer")
+
+
+@dataclasses.dataclass
+class Trajectory:
+    """A planned or driven trajectory (arrays of equal length ``T``, SI units, radians)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    v: np.ndarray
+    steer: np.ndarray
+    success: bool = False
+    collision: bool = False
+    time_s: float = 0.0
+    method: str = ""
+    info: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        for name in COLUMNS:
+            setattr(self, name, np.asarray(getattr(self, name), np.float64).reshape(-1))
+        lengths = {len(getattr(self, name)) for name in COLUMNS}
+        if len(lengths) != 1:
+            raise ValueError(f"trajectory arrays have different lengths: { {n: len(getattr(self, n)) for n in COLUMNS} }")
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0]) if len(self) > 1 else 0.0
+
+    def save_csv(self, path: str | os.PathLike) -> None:
+        """Writes ``t,x,y,yaw,v,steer`` rows (TPCAP-style columns)."""
+        with open(path, "w", newline="", encoding="utf-8") as f:
+            writer = csv.writer(f)
+            writer.writerow(COLUMNS)
+            for row in zip(*(getattr(self, n) for n in COLUMNS)):
+                writer.writerow([f"{v:.6f}" for v in row])
+
+    def to_json(self) -> dict:
+        return {"method": self.method, "success": bool(self.success), "collision": bool(self.collision),
+                "time_s": float(self.time_s), "info": _jsonable(self.info),
+                **{n: getattr(self, n).tolist() for n in COLUMNS}}
+
+    def save_json(self, path: str | os.PathLike) -> None:
+        with open(path, "w", encoding="utf-8") as f:
+            json.dump(self.to_json(), f)
+
+    @classmethod
+    def from_json(cls, data: dict) -> "Trajectory":
+        missing = [n for n in COLUMNS if n not in data]
+        if missing:
+            raise ValueError(f"trajectory JSON lacks {missing}")
+        return cls(**{n: data[n] for n in COLUMNS}, success=bool(data.get("success", False)),
+                   collision=bool(data.get("collision", False)), time_s=float(data.get("time_s", 0.0)),
+                   method=str(data.get("method", "")), info=dict(data.get("info", {})))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Trajectory":
+        """Loads a trajectory from ``.json`` or ``.csv`` (CSV carries no success/method)."""
+        path = os.fspath(path)
+        if path.endswith(".json"):
+            with open(path, encoding="utf-8") as f:
+                return cls.from_json(json.load(f))
+        with open(path, newline="", encoding="utf-8") as f:
+            reader = csv.reader(f)
+            header = next(reader, None)
+            if header is None or tuple(h.strip() for h in header) != COLUMNS:
+                raise ValueError(f"{path}: expected the header {','.join(COLUMNS)}, got {header}")
+            rows = np.asarray([[float(v) for v in row] for row in reader if row], np.float64).reshape(-1, 6)
+        return cls(*rows.T)
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (np.ndarray, jnp.ndarray)):
+        return np.asarray(value).tolist()
+    if isinstance(value, (np.generic,)):
+        return value.item()
+    return value
+
+
+# ---------------------------------------------------------------------------------------------
+# Rollouts: any policy ``obs -> action`` driven on a case until done.
+
+def make_rollout(params: EnvParams, policy: Callable, max_steps: int | None = None) -> Callable:
+    """A jitted ``(case, key) -> arrays`` that drives ``policy`` (``obs f32[D] -> action f32[2]``,
+    traceable) on ``case`` for up to ``max_steps`` steps without auto-reset.
+
+    Returns a dict of arrays: ``x, y, yaw, v, steer`` (``f32[S+1]``, the start included), ``done``
+    (``bool[S+1]``, whether the episode had ended at that sample), ``success``, ``collision``,
+    ``loose_success``, ``steps``. ``jax.vmap`` over stacked cases plans a whole file in one call.
+    """
+    max_steps = int(params.max_steps) if max_steps is None else int(max_steps)
+
+    def run(case: Case, key):
+        state = reset_to(params, case, key)
+
+        def body(carry, _):
+            state, ended = carry
+            nxt = _observed(params, _advance(params, state, policy(state.obs)), jax.random.fold_in(state.key, state.info["steps"]))
+            nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(ended, a, b), state, nxt)
+            ended = ended | nxt.done
+            v = nxt.vehicle
+            return (nxt, ended), (v.x, v.y, v.yaw, v.v, v.steer, ended)
+
+        (final, _), rows = jax.lax.scan(body, (state, jnp.zeros((), bool)), None, length=max_steps)
+        v0 = state.vehicle
+        cat = lambda first, rest: jnp.concatenate([first[None], rest])
+        x, y, yaw, speed, steer, ended = rows
+        return {"x": cat(v0.x, x), "y": cat(v0.y, y), "yaw": cat(v0.yaw, yaw), "v": cat(v0.v, speed),
+                "steer": cat(v0.steer, steer), "done": cat(jnp.zeros((), bool), ended),
+                "success": final.info["success"], "collision": final.info["collision"],
+                "loose_success": final.info["loose_success"], "steps": final.info["steps"]}
+
+    return jax.jit(run)
+
+
+def trajectory_from_rollout(rows: dict, dt: float, method: str, time_s: float = 0.0) -> Trajectory:
+    """Cuts a rollout (one case, see :func:`make_rollout`) at its end and wraps it."""
+    rows = jax.device_get(rows)
+    n = int(rows["steps"]) + 1
+    t = np.arange(n) * dt
+    return Trajectory(t=t, **{k: rows[k][:n] for k in ("x", "y", "yaw", "v", "steer")},
+                      success=bool(rows["success"]), collision=bool(rows["collision"]), time_s=time_s,
+                      method=method, info={"loose_success": bool(rows["loose_success"]), "steps": int(rows["steps"])})
+
+
+def rollout(params: EnvParams, policy: Callable, case: Case, key=None, method: str = "policy",
+            max_steps: int | None = None, runner: Callable | None = None) -> Trajectory:
+    """Drives ``policy`` on ``case`` and returns the :class:`Trajectory`; ``time_s`` is the wall
+    time of the (already compiled, when ``runner`` is reused) rollout."""
+    runner = runner or make_rollout(params, policy, max_steps)
+    key = jax.random.key(0) if key is None else key
+    start = time.perf_counter()
+    rows = jax.block_until_ready(runner(case.strip(), key))
+    return trajectory_from_rollout(rows, float(params.dt), method, time.perf_counter() - start)
+
+
+# ---------------------------------------------------------------------------------------------
+# Checks.
+
+@dataclasses.dataclass
+class TrajectoryCheck:
+    """What :func:`check_trajectory` found. ``ok`` = drivable, collision-free and strictly parked."""
+
+    ok: bool
+    drivable: bool
+    collision_free: bool
+    strict: bool
+    loose: bool
+    problems: list[str]
+    length_m: float
+    gear_shifts: int
+    max_curvature: float
+    curvature_limit: float
+    final_position_error: float
+    final_yaw_error: float
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def path_stats(traj: Trajectory) -> tuple[float, int]:
+    """``(length_m, gear_shifts)``: arc length and number of driving-direction reversals."""
+    ds = _signed_steps(traj)
+    moving = ds[np.abs(ds) > 1e-4]
+    shifts = int(np.count_nonzero(np.diff(np.sign(moving)))) if moving.size > 1 else 0
+    return float(np.abs(ds).sum()), shifts
+
+
+def _signed_steps(traj: Trajectory) -> np.ndarray:
+    dx, dy = np.diff(traj.x), np.diff(traj.y)
+    mid = traj.yaw[:-1] + 0.5 * np.angle(np.exp(1j * np.diff(traj.yaw)))
+    return dx * np.cos(mid) + dy * np.sin(mid)
+
+
+def moving_obstacle_track(case: Case, n_samples: int, dt: float) -> np.ndarray:
+    """Moving boxes ``f32[n_samples, M, 7]`` at ``t = k dt`` under the simulator's motion law."""
+    def body(moving, _):
+        nxt = move_obstacles(moving, case.lot, dt)
+        return nxt, nxt
+    _, track = jax.lax.scan(body, case.moving, None, length=max(n_samples - 1, 0))
+    return np.concatenate([np.asarray(case.moving)[None], np.asarray(track)], axis=0)
+
+
+def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed: float = 2.5,
+                     strict_yaw_deg: float = 5.0, strict_speed: float = 0.2, loose_distance: float = 0.5,
+                     loose_yaw_deg: float = 10.0, start_tolerance: float = 1e-3) -> TrajectoryCheck:
+    """Checks a trajectory on its case.
+
+    - drivable: finite, uniform ``t``, starts at the case's start pose, every displacement along
+      the heading (no sideways slip beyond the chord of an arc), curvature ``|dyaw / ds|`` within
+      ``tan(max_steer) / wheelbase``, speed within ``max_speed``;
+    - collision-free: the footprint at every sample and ``substeps`` interpolated poses between
+      samples stays in the lot and clear of static boxes and of moving boxes (interpolated too);
+    - strict / loose parked at the last sample (DESIGN.md §4).
+    """
+    problems: list[str] = []
+    car = case.car
+    arrays = np.stack([getattr(traj, n) for n in COLUMNS])
+    wheelbase, max_steer = float(car.wheelbase), float(car.max_steer)
+    limit = np.tan(max_steer) / wheelbase
+    if len(traj) == 0 or not np.all(np.isfinite(arrays)):
+        return TrajectoryCheck(False, False, False, False, False, ["trajectory is empty or not finite"],
+                               0.0, 0, float("inf"), limit, float("inf"), float("inf"))
+    start = np.asarray(case.start, np.float64)
+    if np.hypot(traj.x[0] - start[0], traj.y[0] - start[1]) > start_tolerance or \
+            abs(np.angle(np.exp(1j * (traj.yaw[0] - start[2])))) > start_tolerance:
+        problems.append(f"does not start at the case's start pose {start.tolist()}")
+    dt = traj.dt
+    if len(traj) > 1:
+        steps_t = np.diff(traj.t)
+        if dt <= 0 or np.max(np.abs(steps_t - dt)) > 1e-6 + 1e-6 * dt:
+            problems.append("time stamps are not uniformly spaced")
+    dx, dy = np.diff(traj.x), np.diff(traj.y)
+    dyaw = np.angle(np.exp(1j * np.diff(traj.yaw)))
+    mid = traj.yaw[:-1] + 0.5 * dyaw
+    ds = dx * np.cos(mid) + dy * np.sin(mid)
+    lateral = -dx * np.sin(mid) + dy * np.cos(mid)
+    # An Euler step moves along the old heading: off the mid heading by |ds| sin(|dyaw| / 2).
+    slip = np.abs(lateral) - np.abs(ds) * np.abs(np.sin(0.5 * dyaw)) - 1e-4
+    if slip.size and slip.max() > 0:
+        problems.append(f"sideways displacement of {np.abs(lateral).max():.4f} m at sample {int(slip.argmax()) + 1}")
+    moved = np.abs(ds) > 1e-6
+    curvature = np.where(moved, np.abs(dyaw) / np.maximum(np.abs(ds), 1e-12), 0.0)
+    max_curv = float(curvature.max()) if curvature.size else 0.0
+    if max_curv > limit * (1 + 1e-3) + 1e-6:
+        problems.append(f"curvature {max_curv:.4f} 1/m exceeds the car's limit {limit:.4f} 1/m")
+    if np.any(~moved & (np.abs(dyaw) > 1e-5)):
+        problems.append("heading changes without the car moving")
+    if dt > 0 and ds.size and np.max(np.abs(ds)) / dt > max_speed * (1 + 1e-3) + 1e-6:
+        problems.append(f"speed {np.max(np.abs(ds)) / dt:.3f} m/s exceeds max_speed {max_speed} m/s")
+    drivable = not problems
+
+    # Collisions, with `substeps` interpolated poses per interval.
+    n = len(traj)
+    frac = np.arange(substeps) / substeps
+    if n > 1:
+        xs = (traj.x[:-1, None] + dx[:, None] * frac).reshape(-1)
+        ys = (traj.y[:-1, None] + dy[:, None] * frac).reshape(-1)
+        yaws = (traj.yaw[:-1, None] + dyaw[:, None] * frac).reshape(-1)
+        xs, ys, yaws = np.append(xs, traj.x[-1]), np.append(ys, traj.y[-1]), np.append(yaws, traj.yaw[-1])
+    else:
+        xs, ys, yaws = traj.x, traj.y, traj.yaw
+    sample_time = np.arange(xs.size) / substeps * (dt if dt > 0 else 0.0)
+    feet = np.asarray(car.footprint(jnp.asarray(xs, jnp.float32), jnp.asarray(ys, jnp.float32), jnp.asarray(yaws, jnp.float32)))
+    lot = np.asarray(case.lot)
+    wall = np.asarray(geometry.box_outside_lot(feet, lot[0], lot[1]))
+    static = np.asarray(jnp.any(geometry.boxes_overlap(feet[:, None], case.obstacles[None]) & case.obstacle_mask, axis=1))
+    hits = wall | static
+    if bool(np.any(case.moving_mask)) and dt > 0:
+        track = moving_obstacle_track(case, n, dt)
+        k = np.minimum(np.floor(sample_time / dt).astype(int), n - 1)
+        w = (sample_time / dt - k)[:, None, None]
+        interp = track[k] * (1 - w) + track[np.minimum(k + 1, n - 1)] * w
+        moving_hit = np.asarray(jnp.any(geometry.boxes_overlap(feet[:, None], interp[..., :5]) & case.moving_mask, axis=1))
+        hits = hits | moving_hit
+    if hits.any():
+        first = int(np.argmax(hits))
+        what = "a wall" if wall[first] else ("a static obstacle" if static[first] else "a moving obstacle")
+        problems.append(f"collides with {what} at t = {sample_time[first]:.2f} s")
+    collision_free = not hits.any()
+
+    # Parked state at the end.
+    spot = np.asarray(case.spot)
+    foot = feet[-1]
+    inside = bool(geometry.box_inside_box(jnp.asarray(foot), case.spot))
+    yaw_err = float(np.angle(np.exp(1j * (traj.yaw[-1] - spot[2]))))
+    pos_err = float(np.hypot(foot[0] - spot[0], foot[1] - spot[1]))
+    strict = inside and abs(yaw_err) <= np.radians(strict_yaw_deg) and abs(traj.v[-1]) <= strict_speed and collision_free
+    loose = pos_err <= loose_distance and abs(yaw_err) <= np.radians(loose_yaw_deg) and collision_free
+    if not strict:
+        problems.append(f"not strictly parked at the end (inside={inside}, yaw error {np.degrees(yaw_err):.1f} deg, "
+                        f"speed {traj.v[-1]:.2f} m/s)")
+    length, shifts = path_stats(traj)
+    return TrajectoryCheck(ok=drivable and collision_free and strict, drivable=drivable,
+                           collision_free=collision_free, strict=bool(strict), loose=bool(loose), problems=problems,
+                           length_m=length, gear_shifts=shifts, max_curvature=max_curv, curvature_limit=float(limit),
+                           final_position_error=pos_err, final_yaw_error=yaw_err)
