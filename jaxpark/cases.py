@@ -103,7 +103,8 @@ def unstack_cases(batch: Case, names: Sequence[str] | None = None, scenario: str
     """Splits a batched :class:`Case` into a list, naming them ``names`` (or ``case-000``...)."""
     n = batch.start.shape[0]
     names = list(names) if names is not None else [f"{scenario or 'case'}-{i:03d}" for i in range(n)]
-    return [jax.tree_util.tree_map(lambda a: a[i], batch).replace(name=names[i], scenario=scenario)
+    host = jax.device_get(batch)  # one transfer, then cheap NumPy slices
+    return [jax.tree_util.tree_map(lambda a: a[i], host).replace(name=names[i], scenario=scenario)
             for i in range(n)]
 
 

@@ -81,6 +81,8 @@ class EnvConfig:
     grid_cell: float = 1.0               # m
     max_obstacles: int = 0               # 0: the scenario's own capacity
     max_moving: int = 0
+    lot_bank: int = 0                    # > 0: auto-reset draws from this many pre-sampled lots
+    lot_bank_seed: int = 0
     strict_yaw_deg: float = 5.0
     strict_speed: float = 0.2            # m/s
     loose_distance: float = 0.5          # m
@@ -117,6 +119,7 @@ class EnvParams:
     loose_distance: jnp.ndarray
     loose_yaw: jnp.ndarray
     reward: RewardWeights
+    bank: Case | None = None
     scenario: str = struct.field(pytree_node=False, default="perpendicular")
     n_rays: int = struct.field(pytree_node=False, default=64)
     grid_size: int = struct.field(pytree_node=False, default=16)
@@ -144,7 +147,7 @@ def make_params(config: EnvConfig) -> EnvParams:
         raise ValueError(f"env config lidar_noise must be >= 0, got {config.lidar_noise}")
     own_static, own_moving = scenarios.CAPACITY[config.scenario]
     f = lambda v: jnp.asarray(v, jnp.float32)
-    return EnvParams(
+    params = EnvParams(
         car=car_preset(config.car), lot=f([config.lot_width, config.lot_height]), dt=f(config.dt),
         max_speed=f(config.max_speed), max_accel=f(config.max_accel),
         max_steps=jnp.asarray(config.max_steps, jnp.int32), lidar_range=f(config.lidar_range),
@@ -154,6 +157,25 @@ def make_params(config: EnvConfig) -> EnvParams:
         reward=RewardWeights(**{k: f(v) for k, v in dataclasses.asdict(config.reward).items()}),
         scenario=config.scenario, n_rays=config.n_rays, grid_size=config.grid_size,
         max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving))
+    if config.lot_bank < 0:
+        raise ValueError(f"env config lot_bank must be >= 0, got {config.lot_bank}")
+    if config.lot_bank:
+        params = refresh_bank(params, jax.random.key(config.lot_bank_seed), config.lot_bank)
+    return params
+
+
+def refresh_bank(params: EnvParams, key, size: int | None = None) -> EnvParams:
+    """``params`` with a new bank of ``size`` (default: the current bank's size) pre-sampled lots.
+
+    With a bank, the auto-reset in :func:`step` picks a random lot from it instead of generating
+    one: generating a lot costs about as much as the rest of a step, and every env of a batch
+    pays it on every step because ``jnp.where`` evaluates both branches. Trainers can refresh the
+    bank between chunks so that the lots stay fresh.
+    """
+    size = size if size is not None else params.bank.start.shape[0]
+    keys = jax.random.split(key, size)
+    bank = jax.jit(jax.vmap(lambda k: sample_lot(params.replace(bank=None), k)))(keys)
+    return params.replace(bank=bank)
 
 
 @struct.dataclass
@@ -243,9 +265,15 @@ def _observed(params: EnvParams, state: State, key) -> State:
 
 
 def sample_lot(params: EnvParams, key, capacity: tuple[int, int] | None = None) -> Case:
-    """A fresh random lot of ``params.scenario`` with the env's car, padded to ``capacity``."""
+    """A fresh random lot of ``params.scenario`` with the env's car, padded to ``capacity``
+    (drawn from ``params.bank`` when the env has a lot bank)."""
     capacity = capacity or (params.max_obstacles, params.max_moving)
-    return pad_case(scenarios.generator(params.scenario)(key, params.car, params.lot), *capacity).strip()
+    if params.bank is not None:
+        index = jax.random.randint(key, (), 0, params.bank.start.shape[0])
+        case = jax.tree_util.tree_map(lambda a: a[index], params.bank)
+    else:
+        case = scenarios.generator(params.scenario)(key, params.car, params.lot)
+    return pad_case(case, *capacity).strip()
 
 
 def reset(params: EnvParams, key) -> State:

@@ -1,0 +1,127 @@
+"""Env steps per second of the jaxpark simulator, per scenario and number of vmapped lots.
+
+    python benchmarks/env_throughput.py                       # 1 ... 16384 lots, all scenarios
+    python benchmarks/env_throughput.py --lots 4096 --peer    # + highway-env parking-v0 side by side
+    python benchmarks/env_throughput.py --json out/env_throughput.json
+
+Each measurement runs ``--steps`` auto-resetting steps with uniform random actions inside one
+jitted ``lax.scan`` (default sensors: 64 LiDAR rays with noise, 16 x 16 grid), after a first call
+that compiles (reported apart as ``compile_s``). Steps/s = lots x steps / best wall time of
+``--repeats`` runs. ``--peer`` measures highway-env's ``parking-v0`` (``pip install highway-env``)
+with random actions in the same process and prints the ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+
+import jaxpark
+
+
+def measure(scenario: str, lots: int, steps: int, repeats: int, lot_bank: int) -> dict:
+    env = jaxpark.make(scenario, lot_bank=lot_bank)
+    params = env.params
+    batched_step = jax.vmap(jaxpark.step, in_axes=(None, 0, 0))
+
+    @jax.jit
+    def run(states, key):
+        def body(states, k):
+            actions = jax.random.uniform(k, (lots, 2), minval=-1.0, maxval=1.0)
+            states = batched_step(params, states, actions)
+            return states, states.done.sum()
+        return jax.lax.scan(body, states, jax.random.split(key, steps))
+
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(0), lots))
+    start = time.perf_counter()
+    states, dones = jax.block_until_ready(run(states, jax.random.key(1)))
+    compile_s = time.perf_counter() - start
+    best = float("inf")
+    episodes = 0
+    for r in range(repeats):
+        start = time.perf_counter()
+        states, dones = jax.block_until_ready(run(states, jax.random.key(2 + r)))
+        best = min(best, time.perf_counter() - start)
+        episodes += int(dones.sum())
+    return {"scenario": scenario, "lots": lots, "steps": steps, "lot_bank": lot_bank,
+            "steps_per_s": lots * steps / best, "compile_s": compile_s, "best_run_s": best,
+            "episodes_ended": episodes}
+
+
+def measure_highway_env(seconds: float) -> dict:
+    try:
+        import gymnasium as gym
+        import highway_env  # noqa: F401  (registers the envs)
+    except ImportError:
+        sys.exit("--peer needs highway-env: pip install highway-env")
+    env = gym.make("parking-v0")
+    env.reset(seed=0)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        steps += 1
+        if terminated or truncated:
+            env.reset()
+    elapsed = time.perf_counter() - start
+    return {"env": "highway-env parking-v0", "version": getattr(highway_env, "__version__", "?"),
+            "steps_per_s": steps / elapsed, "steps": steps}
+
+
+def machine() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "jax": jax.__version__, "backend": jax.default_backend()}
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenarios", default=",".join(jaxpark.SCENARIOS), help="comma-separated scenarios")
+    parser.add_argument("--lots", default="1,16,256,1024,4096,16384", help="comma-separated numbers of lots")
+    parser.add_argument("--steps", type=int, default=50, help="steps per timed run")
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs per point (best is kept)")
+    parser.add_argument("--lot-bank", type=int, default=0,
+                        help="auto-reset from a bank of this many pre-sampled lots (0: sample every reset)")
+    parser.add_argument("--peer", action="store_true", help="also measure highway-env parking-v0")
+    parser.add_argument("--peer-seconds", type=float, default=10.0)
+    parser.add_argument("--json", help="write the results here")
+    args = parser.parse_args(argv)
+    lots = [int(n) for n in args.lots.split(",")]
+    scenarios = [s.strip() for s in args.scenarios.split(",")]
+    for s in scenarios:
+        if s not in jaxpark.SCENARIOS:
+            parser.error(f"unknown scenario {s!r}; choose from {', '.join(jaxpark.SCENARIOS)}")
+    info = machine()
+    print(f"# {info['cpu']}, {info['cores']} cores, jax {info['jax']} ({info['backend']}), lot_bank={args.lot_bank}")
+    peer = measure_highway_env(args.peer_seconds) if args.peer else None
+    if peer:
+        print(f"highway-env parking-v0: {peer['steps_per_s']:.0f} steps/s")
+    results = []
+    print(f"{'scenario':>14} {'lots':>6} {'steps/s':>12} {'compile s':>10}" + ("  x highway-env" if peer else ""))
+    for scenario in scenarios:
+        for n in lots:
+            r = measure(scenario, n, args.steps, args.repeats, args.lot_bank)
+            if peer:
+                r["ratio_vs_highway_env"] = r["steps_per_s"] / peer["steps_per_s"]
+            results.append(r)
+            extra = f"  {r['ratio_vs_highway_env']:12.0f}x" if peer else ""
+            print(f"{scenario:>14} {n:>6} {r['steps_per_s']:12.0f} {r['compile_s']:10.1f}{extra}", flush=True)
+    if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, "w") as f:
+            json.dump({"machine": info, "peer": peer, "results": results, "command": " ".join(sys.argv)}, f, indent=1)
+        print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()

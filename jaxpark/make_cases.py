@@ -1,0 +1,42 @@
+"""Sample random lots of a scenario and save them as a ``jaxpark-cases/1`` file.
+
+    python -m jaxpark.make_cases --scenario perpendicular -n 100 --seed 7 --out cases/perp.json
+    python -m jaxpark.make_cases --scenario mixed -n 20 --no-moving --car tpcap --out mixed.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import jaxpark
+from jaxpark.cases import save_cases
+from jaxpark.scenarios import SCENARIOS, sample_cases
+from jaxpark.vehicle import CAR_PRESETS, car_preset
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m jaxpark.make_cases", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenario", required=True, choices=SCENARIOS)
+    parser.add_argument("-n", "--num", type=int, default=100, help="number of lots (default 100)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--car", default="default", choices=sorted(CAR_PRESETS))
+    parser.add_argument("--no-moving", action="store_true", help="drop moving obstacles (static planners)")
+    parser.add_argument("--out", required=True, help="output JSON file")
+    args = parser.parse_args(argv)
+    if args.num < 1:
+        parser.error("-n must be at least 1")
+    cases = sample_cases(args.scenario, args.num, seed=args.seed, car=car_preset(args.car))
+    if args.no_moving:
+        cases = [c.replace(moving_mask=c.moving_mask & False) for c in cases]
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    save_cases(args.out, cases)
+    jaxpark.load_cases(args.out)  # what we wrote must load
+    print(f"wrote {len(cases)} {args.scenario} cases to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
