@@ -228,10 +228,8 @@ def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key):
     foot = car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
     boxes = jnp.concatenate([case.obstacles, moving[:, :5]])
     mask = jnp.concatenate([case.obstacle_mask, case.moving_mask])
-    ranges = sensors.lidar(foot[0], foot[1], vehicle.yaw, boxes, mask, case.lot, params.n_rays,
-                           params.lidar_range, params.lidar_noise, key)
-    grid = sensors.occupancy_grid(foot[0], foot[1], vehicle.yaw, boxes, mask, case.lot,
-                                  params.grid_size, params.grid_cell)
+    ranges, grid = sensors.sense(foot[0], foot[1], vehicle.yaw, boxes, mask, case.lot, params.n_rays,
+                                 params.lidar_range, params.lidar_noise, params.grid_size, params.grid_cell, key)
     tx, ty = car.rear_axle_from_center(spot[0], spot[1], spot[2])
     c, s = jnp.cos(vehicle.yaw), jnp.sin(vehicle.yaw)
     dx, dy = tx - vehicle.x, ty - vehicle.y

@@ -267,7 +267,9 @@ _BASES = (
 
 # (backwards, timeflip, reflect) of each variant, in the order _variant_goals returns them.
 _VARIANTS = tuple(
-    (bw, tf, rf) for bw in (False, True) for tf, rf in ((0, 0), (1, 0), (0, 1), (1, 1))
+    (bw, tf, rf)
+    for bw in (False, True)
+    for tf, rf in ((False, False), (True, False), (False, True), (True, True))
 )
 _REFLECT = str.maketrans("LR", "RL")
 
@@ -306,8 +308,10 @@ def _normalise(start, goal, radius: float) -> tuple[float, float, float]:
 
 
 def _candidates(start, goal, radius: float) -> Iterator[tuple[float, _Base, tuple, tuple]]:
-    """(unit length, base, variant, unit segments) of each feasible candidate, in OMPL's order."""
+    """(unit length, base, variant, unit segments) of each feasible candidate, in a fixed order."""
     x, y, phi = _normalise(start, goal, radius)
+    if not math.isfinite(x + y + phi):
+        return
     goals = _variant_goals(x, y, phi, math.sin(phi), math.cos(phi))
     for base in _BASES:
         for variant, g in zip(_VARIANTS[: base.n_variants], goals):
@@ -334,11 +338,16 @@ def shortest_path(start, goal, radius: float) -> ReedsSheppPath:
         radius: minimum turning radius in metres (> 0).
 
     Returns:
-        The shortest path (ties broken in OMPL's word order). ``start == goal`` gives a path of
-        length 0.
+        The shortest path (a tie goes to the first candidate in the module's fixed word
+        order). ``start == goal`` gives a path of length 0.
+
+    Raises:
+        ValueError: for a non-positive radius, or when no word fits (a non-finite pose).
     """
-    _, base, variant, segs = min(_candidates(start, goal, radius), key=lambda c: c[0])
-    return _to_path(base, variant, segs, radius)
+    best = min(_candidates(start, goal, radius), key=lambda c: c[0], default=None)
+    if best is None:
+        raise ValueError(f"no Reeds-Shepp path from {tuple(start)} to {tuple(goal)}")
+    return _to_path(*best[1:], radius)
 
 
 def all_paths(start, goal, radius: float) -> list[ReedsSheppPath]:
@@ -369,7 +378,8 @@ def shortest_length(starts, goals, radius: float) -> np.ndarray:
 
     Returns:
         float64 array of the broadcast batch shape (``[N]`` for ``[N, 3]`` inputs, ``()`` for one
-        pair): path lengths in metres, equal to OMPL's ``ReedsSheppStateSpace.distance``.
+        pair): path lengths in metres, equal to OMPL's ``ReedsSheppStateSpace.distance``
+        (``inf`` for a pair with a non-finite pose).
     """
     if not radius > 0.0:
         raise ValueError(f"radius must be positive, got {radius}")
@@ -381,7 +391,8 @@ def shortest_length(starts, goals, radius: float) -> np.ndarray:
     batch = starts.shape[:-1]
     starts, goals = starts.reshape(-1, 3), goals.reshape(-1, 3)
     if len(starts) <= _SCALAR_MAX:
-        best = [min(c[0] for c in _candidates(a, b, radius)) for a, b in zip(starts, goals)]
+        best = [min((c[0] for c in _candidates(a, b, radius)), default=math.inf)
+                for a, b in zip(starts, goals)]
         return (np.array(best, dtype=np.float64) * radius).reshape(batch)
 
     # Goal in each start's frame, normalised to a unit radius: [N].
@@ -487,6 +498,7 @@ def sample_path(start, path: ReedsSheppPath, radius: float, step: float):
     x, y, yaw = x0 + chord * np.cos(heading), y0 + chord * np.sin(heading), yaw0 + k * s
     x[-1], y[-1], yaw[-1] = pose  # the exact end (differs only if trailing segments were tiny)
 
-    # Motion from sample j to j + 1 is on the segment of sample j + 1; the last repeats it.
-    motion = np.append(k[1:], k[-1]), np.append(np.sign(d[1:]), np.sign(d[-1]))
-    return x, y, _wrap(yaw), motion[1], motion[0]
+    # The motion from sample j to j + 1 is on the segment of sample j + 1; the last repeats it.
+    direction = np.sign(d)
+    return (x, y, _wrap(yaw), np.append(direction[1:], direction[-1]),
+            np.append(k[1:], k[-1]))
