@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import jax.scipy.special
 import numpy as np
 
 from jaxpark import geometry
@@ -16,6 +17,19 @@ from jaxpark import geometry
 def ray_angles(n_rays: int) -> np.ndarray:
     """Ray offsets ``f32[n_rays]`` from the heading: ray ``i`` points at ``yaw + 2 pi i / n_rays``."""
     return (2.0 * np.pi * np.arange(n_rays) / n_rays).astype(np.float32)
+
+
+def standard_normal16(key, n: int):
+    """``n`` standard-normal draws ``f32[n]`` from 16-bit uniforms (two per 32-bit random word).
+
+    The inverse-CDF transform of ``jax.random.normal``, fed from half as many Threefry words: the
+    noise of 64 LiDAR rays costs about half as much, and the draws are Gaussian to within the
+    16-bit grid of the uniforms (tails cut at about 4.4 sigma), which is plenty for sensor noise.
+    """
+    words = jax.random.bits(key, ((n + 1) // 2,), jnp.uint32)
+    halves = jnp.concatenate([words >> 16, words & 0xFFFF])[:n]
+    u = (halves.astype(jnp.float32) + 0.5) * (2.0 / 65536.0) - 1.0   # in (-1, 1), never +-1
+    return jnp.sqrt(2.0).astype(jnp.float32) * jax.scipy.special.erfinv(u)
 
 
 def _boxes_in_sensor_frame(origin_x, origin_y, yaw, boxes):
@@ -55,7 +69,7 @@ def _lidar(origin_x, origin_y, yaw, coef, mask, lot, n_rays, max_range, noise_st
         hit = (t_far >= jnp.maximum(t_near, 0.0)) & mask[:, None]
         dist = jnp.minimum(dist, jnp.min(jnp.where(hit, jnp.maximum(t_near, 0.0), jnp.inf), axis=0))
     hit = dist < max_range
-    noisy = dist + noise_std * jax.random.normal(key, (n_rays,), dist.dtype)
+    noisy = dist + noise_std * standard_normal16(key, n_rays)
     return jnp.where(hit, jnp.clip(noisy, 0.0, max_range), max_range)
 
 
@@ -84,21 +98,38 @@ def grid_lattice(grid_size: int) -> tuple[np.ndarray, np.ndarray]:
     return forward, left
 
 
+def _row_intervals(offset, slope, half, tiny=1e-9):
+    """Solve ``|offset + slope * l| <= half`` for ``l``: inclusive bounds ``(lo, hi)``, empty when
+    ``lo > hi``. Broadcasts; a zero slope gives the whole line or nothing."""
+    inv = 1.0 / jnp.where(jnp.abs(slope) < tiny, tiny, slope)
+    a, b = (-half - offset) * inv, (half - offset) * inv
+    return jnp.minimum(a, b), jnp.maximum(a, b)
+
+
 def _grid(center_x, center_y, yaw, coef, mask, lot, grid_size, cell_size):
+    # Along each grid row (fixed forward index) the cells inside a box form one interval of the
+    # left index, so the work per (cell, box) is two comparisons with per-(row, box) bounds.
     forward, left = grid_lattice(grid_size)
+    rows = forward[:, 0]                                  # [G] forward index of each row
+    cols = left[0, :][None, :]                            # [1, G] left index of each column
     c, s = jnp.cos(yaw) * cell_size, jnp.sin(yaw) * cell_size
-    px = center_x + forward * c - left * s
-    py = center_y + forward * s + left * c
-    occupied = (px < 0.0) | (px > lot[0]) | (py < 0.0) | (py > lot[1])
+    # Inside the lot: 0 <= cx + f c - l s <= W and 0 <= cy + f s + l c <= H.
+    lo_x, hi_x = _row_intervals(center_x + rows * c - 0.5 * lot[0], -s, 0.5 * lot[0])
+    lo_y, hi_y = _row_intervals(center_y + rows * s - 0.5 * lot[1], c, 0.5 * lot[1])
+    lo_lot, hi_lot = jax.lax.optimization_barrier((jnp.maximum(lo_x, lo_y), jnp.minimum(hi_x, hi_y)))
+    lo_lot, hi_lot = lo_lot[:, None], hi_lot[:, None]
+    occupied = (cols < lo_lot) | (cols > hi_lot)
     if coef.shape[1]:
         u0, w0, cr, sr, hl, hw = coef
         cr, sr = cr * cell_size, sr * cell_size
-        # Cell centres in each box frame, [G * G, B].
-        fwd, lft = forward.reshape(-1, 1), left.reshape(-1, 1)
-        u = u0 + fwd * cr - lft * sr
-        w = w0 + fwd * sr + lft * cr
-        inside = (jnp.abs(u) <= hl) & (jnp.abs(w) <= hw) & mask
-        occupied = occupied | jnp.any(inside, axis=1).reshape(grid_size, grid_size)
+        # Cell (f, l) in a box frame: u = u0 + f cr - l sr, w = w0 + f sr + l cr; rows x boxes.
+        lo_u, hi_u = _row_intervals(u0 + rows[:, None] * cr, -sr, hl)
+        lo_w, hi_w = _row_intervals(w0 + rows[:, None] * sr, cr, hw)
+        lo, hi = jax.lax.optimization_barrier((jnp.where(mask, jnp.maximum(lo_u, lo_w), jnp.inf),
+                                               jnp.minimum(hi_u, hi_w)))
+        lo, hi = lo[:, None, :], hi[:, None, :]
+        inside = (cols[..., None] >= lo) & (cols[..., None] <= hi)   # [G, G, B]
+        occupied = occupied | jnp.any(inside, axis=-1)
     return occupied.astype(jnp.float32)
 
 
