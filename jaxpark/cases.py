@@ -114,6 +114,7 @@ def unstack_cases(batch: Case, names: Sequence[str] | None = None, scenario: str
 def case_problems(case: Case) -> list[tuple[str, str]]:
     """Geometric problems of an unbatched case as ``(field, message)`` pairs (empty when valid)."""
     problems = []
+    case = jax.device_get(case)  # NumPy: eager geometry, nothing to compile
     car, lot = case.car, np.asarray(case.lot)
     start_box = car.footprint(*case.start)
     if bool(geometry.box_outside_lot(start_box, lot[0], lot[1])):
@@ -234,10 +235,9 @@ def case_from_json(data, path: str = "<memory>", index: int = 0,
     mov_arr = np.zeros((m, 7), np.float32)
     mov_arr[: len(moving)] = np.asarray(moving, np.float32).reshape(-1, 7)
     case = Case(
-        car=car, lot=jnp.asarray(lot_size, jnp.float32), start=jnp.asarray(start_pose, jnp.float32),
-        spot=jnp.asarray(spot, jnp.float32), obstacles=jnp.asarray(obs_arr),
-        obstacle_mask=jnp.arange(n) < len(obstacles), moving=jnp.asarray(mov_arr),
-        moving_mask=jnp.arange(m) < len(moving), name=name, scenario=scenario)
+        car=car, lot=np.asarray(lot_size, np.float32), start=np.asarray(start_pose, np.float32),
+        spot=np.asarray(spot, np.float32), obstacles=obs_arr, obstacle_mask=np.arange(n) < len(obstacles),
+        moving=mov_arr, moving_mask=np.arange(m) < len(moving), name=name, scenario=scenario)
     problems = case_problems(case)
     if problems:
         field, message = problems[0]
@@ -293,7 +293,7 @@ def load_cases(path: str | os.PathLike, max_obstacles: int = MAX_OBSTACLES, max_
             raise CaseError(f"{path}: case {case.name!r} (#{i}): field 'name': duplicates case #{seen[case.name]}")
         seen[case.name] = i
         cases.append(case)
-    return cases
+    return jax.device_put(cases)
 
 
 def save_cases(path: str | os.PathLike, cases: Sequence[Case]) -> None:

@@ -216,10 +216,11 @@ def in_collision(car: Car, vehicle: VehicleState, case: Case, moving):
 def move_obstacles(moving, lot, dt):
     """Advances moving boxes ``f32[M, 7]`` by ``dt``; a velocity component flips when the centre
     would leave the lot (reflection off the walls). Yaw is kept."""
+    xp = geometry.array_module(moving, lot, dt)
     vel = moving[:, 5:7]
     ahead = moving[:, :2] + vel * dt
-    vel = jnp.where((ahead < 0.0) | (ahead > lot), -vel, vel)
-    return moving.at[:, :2].add(vel * dt).at[:, 5:7].set(vel)
+    vel = xp.where((ahead < 0.0) | (ahead > lot), -vel, vel)
+    return xp.concatenate([moving[:, :2] + vel * dt, moving[:, 2:5], vel], axis=1)
 
 
 def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key):

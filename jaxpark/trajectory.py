@@ -25,6 +25,8 @@ from jaxpark.cases import Case
 from jaxpark.env import EnvParams, _advance, _observed, move_obstacles, reset_to
 
 COLUMNS = ("t", "x", "y", "yaw", "v", "steer")
+#: Rounding allowance (m and rad) of the drivability checks: float32 poses in a 20 m lot.
+POSE_TOLERANCE = 2e-5
 
 
 @dataclasses.dataclass
@@ -115,33 +117,34 @@ def _jsonable(value):
 # Rollouts: any policy ``obs -> action`` driven on a case until done.
 
 def make_rollout(params: EnvParams, policy: Callable, max_steps: int | None = None) -> Callable:
-    """A jitted ``(case, key) -> arrays`` that drives ``policy`` (``obs f32[D] -> action f32[2]``,
-    traceable) on ``case`` for up to ``max_steps`` steps without auto-reset.
+    """A jitted ``(case, key) -> rows`` that drives ``policy`` (``obs f32[D] -> action f32[2]``,
+    traceable) on ``case`` until the episode ends or ``max_steps`` steps, without auto-reset.
 
-    Returns a dict of arrays: ``x, y, yaw, v, steer`` (``f32[S+1]``, the start included), ``done``
-    (``bool[S+1]``, whether the episode had ended at that sample), ``success``, ``collision``,
-    ``loose_success``, ``steps``. ``jax.vmap`` over stacked cases plans a whole file in one call.
+    The loop is a ``lax.while_loop`` that stops at ``done``, so a short episode costs only its
+    own steps. Returns a dict of arrays: ``x, y, yaw, v, steer`` (``f32[max_steps + 1]``, the start
+    first, valid up to index ``steps``), ``success``, ``collision``, ``loose_success``, ``steps``.
+    ``jax.vmap`` over stacked cases plans a whole file in one call (the loop then runs until the
+    longest episode ends; finished lots are frozen).
     """
     max_steps = int(params.max_steps) if max_steps is None else int(max_steps)
+    fields = ("x", "y", "yaw", "v", "steer")
 
     def run(case: Case, key):
         state = reset_to(params, case, key)
+        rows = {f: jnp.zeros((max_steps + 1,), jnp.float32).at[0].set(getattr(state.vehicle, f)) for f in fields}
 
-        def body(carry, _):
-            state, ended = carry
-            nxt = _observed(params, _advance(params, state, policy(state.obs)), jax.random.fold_in(state.key, state.info["steps"]))
-            nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(ended, a, b), state, nxt)
-            ended = ended | nxt.done
-            v = nxt.vehicle
-            return (nxt, ended), (v.x, v.y, v.yaw, v.v, v.steer, ended)
+        def running(carry):
+            state, i, _ = carry
+            return (i < max_steps) & ~state.done
 
-        (final, _), rows = jax.lax.scan(body, (state, jnp.zeros((), bool)), None, length=max_steps)
-        v0 = state.vehicle
-        cat = lambda first, rest: jnp.concatenate([first[None], rest])
-        x, y, yaw, speed, steer, ended = rows
-        return {"x": cat(v0.x, x), "y": cat(v0.y, y), "yaw": cat(v0.yaw, yaw), "v": cat(v0.v, speed),
-                "steer": cat(v0.steer, steer), "done": cat(jnp.zeros((), bool), ended),
-                "success": final.info["success"], "collision": final.info["collision"],
+        def body(carry):
+            state, i, rows = carry
+            nxt = _observed(params, _advance(params, state, policy(state.obs)), jax.random.fold_in(state.key, i))
+            rows = {f: rows[f].at[i + 1].set(getattr(nxt.vehicle, f)) for f in fields}
+            return nxt, i + 1, rows
+
+        final, _, rows = jax.lax.while_loop(running, body, (state, jnp.zeros((), jnp.int32), rows))
+        return {**rows, "success": final.info["success"], "collision": final.info["collision"],
                 "loose_success": final.info["loose_success"], "steps": final.info["steps"]}
 
     return jax.jit(run)
@@ -208,11 +211,11 @@ def _signed_steps(traj: Trajectory) -> np.ndarray:
 
 def moving_obstacle_track(case: Case, n_samples: int, dt: float) -> np.ndarray:
     """Moving boxes ``f32[n_samples, M, 7]`` at ``t = k dt`` under the simulator's motion law."""
-    def body(moving, _):
-        nxt = move_obstacles(moving, case.lot, dt)
-        return nxt, nxt
-    _, track = jax.lax.scan(body, case.moving, None, length=max(n_samples - 1, 0))
-    return np.concatenate([np.asarray(case.moving)[None], np.asarray(track)], axis=0)
+    track = [np.asarray(case.moving, np.float32)]
+    lot = np.asarray(case.lot, np.float32)
+    for _ in range(n_samples - 1):
+        track.append(move_obstacles(track[-1], lot, np.float32(dt)))
+    return np.stack(track)
 
 
 def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed: float = 2.5,
@@ -228,6 +231,7 @@ def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed:
     - strict / loose parked at the last sample (DESIGN.md §4).
     """
     problems: list[str] = []
+    case = jax.device_get(case)  # NumPy from here on: eager geometry, nothing to compile
     car = case.car
     arrays = np.stack([getattr(traj, n) for n in COLUMNS])
     wheelbase, max_steer = float(car.wheelbase), float(car.max_steer)
@@ -253,13 +257,16 @@ def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed:
     slip = np.abs(lateral) - np.abs(ds) * np.abs(np.sin(0.5 * dyaw)) - 1e-4
     if slip.size and slip.max() > 0:
         problems.append(f"sideways displacement of {np.abs(lateral).max():.4f} m at sample {int(slip.argmax()) + 1}")
-    moved = np.abs(ds) > 1e-6
-    curvature = np.where(moved, np.abs(dyaw) / np.maximum(np.abs(ds), 1e-12), 0.0)
-    max_curv = float(curvature.max()) if curvature.size else 0.0
-    if max_curv > limit * (1 + 1e-3) + 1e-6:
-        problems.append(f"curvature {max_curv:.4f} 1/m exceeds the car's limit {limit:.4f} 1/m")
-    if np.any(~moved & (np.abs(dyaw) > 1e-5)):
-        problems.append("heading changes without the car moving")
+    # Curvature |dyaw| / chord within the limit, up to the float32 rounding of stored poses
+    # (POSE_TOLERANCE m, rad), which dominates for the millimetre steps of a crawling car.
+    chord = np.hypot(dx, dy)
+    excess = np.abs(dyaw) - limit * (1 + 1e-3) * (chord + POSE_TOLERANCE) - POSE_TOLERANCE
+    measurable = chord > 1e-3
+    max_curv = float(np.max(np.abs(dyaw[measurable]) / chord[measurable])) if measurable.any() else 0.0
+    if excess.size and excess.max() > 0:
+        i = int(excess.argmax())
+        problems.append(f"curvature {abs(dyaw[i]) / max(chord[i], 1e-12):.4f} 1/m exceeds the car's limit "
+                        f"{limit:.4f} 1/m at sample {i + 1}")
     if dt > 0 and ds.size and np.max(np.abs(ds)) / dt > max_speed * (1 + 1e-3) + 1e-6:
         problems.append(f"speed {np.max(np.abs(ds)) / dt:.3f} m/s exceeds max_speed {max_speed} m/s")
     drivable = not problems
@@ -275,17 +282,17 @@ def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed:
     else:
         xs, ys, yaws = traj.x, traj.y, traj.yaw
     sample_time = np.arange(xs.size) / substeps * (dt if dt > 0 else 0.0)
-    feet = np.asarray(car.footprint(jnp.asarray(xs, jnp.float32), jnp.asarray(ys, jnp.float32), jnp.asarray(yaws, jnp.float32)))
+    feet = car.footprint(xs, ys, yaws)
     lot = np.asarray(case.lot)
     wall = np.asarray(geometry.box_outside_lot(feet, lot[0], lot[1]))
-    static = np.asarray(jnp.any(geometry.boxes_overlap(feet[:, None], case.obstacles[None]) & case.obstacle_mask, axis=1))
+    static = np.any(geometry.boxes_overlap(feet[:, None], case.obstacles[None]) & case.obstacle_mask, axis=1)
     hits = wall | static
     if bool(np.any(case.moving_mask)) and dt > 0:
         track = moving_obstacle_track(case, n, dt)
         k = np.minimum(np.floor(sample_time / dt).astype(int), n - 1)
         w = (sample_time / dt - k)[:, None, None]
         interp = track[k] * (1 - w) + track[np.minimum(k + 1, n - 1)] * w
-        moving_hit = np.asarray(jnp.any(geometry.boxes_overlap(feet[:, None], interp[..., :5]) & case.moving_mask, axis=1))
+        moving_hit = np.any(geometry.boxes_overlap(feet[:, None], interp[..., :5]) & case.moving_mask, axis=1)
         hits = hits | moving_hit
     if hits.any():
         first = int(np.argmax(hits))
@@ -296,7 +303,7 @@ def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed:
     # Parked state at the end.
     spot = np.asarray(case.spot)
     foot = feet[-1]
-    inside = bool(geometry.box_inside_box(jnp.asarray(foot), case.spot))
+    inside = bool(geometry.box_inside_box(foot, spot))
     yaw_err = float(np.angle(np.exp(1j * (traj.yaw[-1] - spot[2]))))
     pos_err = float(np.hypot(foot[0] - spot[0], foot[1] - spot[1]))
     strict = inside and abs(yaw_err) <= np.radians(strict_yaw_deg) and abs(traj.v[-1]) <= strict_speed and collision_free

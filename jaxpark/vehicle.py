@@ -11,9 +11,10 @@ from __future__ import annotations
 import math
 
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
-from jaxpark.geometry import make_box, wrap_angle
+from jaxpark.geometry import array_module, make_box, wrap_angle
 
 
 @struct.dataclass
@@ -43,12 +44,14 @@ class Car:
     def footprint(self, x, y, yaw):
         """Footprint box ``f32[..., 5]`` of the car at rear-axle poses ``(x, y, yaw)``."""
         off = self.center_offset
-        return make_box(x + off * jnp.cos(yaw), y + off * jnp.sin(yaw), yaw, self.length, self.width)
+        xp = array_module(x, y, yaw, off)
+        return make_box(x + off * xp.cos(yaw), y + off * xp.sin(yaw), yaw, self.length, self.width)
 
     def rear_axle_from_center(self, cx, cy, yaw):
         """Rear-axle position for a footprint centred at ``(cx, cy)`` with heading ``yaw``."""
         off = self.center_offset
-        return cx - off * jnp.cos(yaw), cy - off * jnp.sin(yaw)
+        xp = array_module(cx, cy, yaw, off)
+        return cx - off * xp.cos(yaw), cy - off * xp.sin(yaw)
 
     def to_dict(self) -> dict:
         return {k: float(getattr(self, k)) for k in ("length", "width", "wheelbase", "rear_overhang", "max_steer")}
@@ -62,7 +65,7 @@ def make_car(length, width, wheelbase, rear_overhang, max_steer) -> Car:
         raise ValueError(f"car length {length} is shorter than wheelbase {wheelbase} + rear_overhang {rear_overhang}")
     if not 0 < max_steer < math.pi / 2:
         raise ValueError(f"max_steer must be in (0, pi/2) radians, got {max_steer}")
-    f = lambda v: jnp.asarray(v, jnp.float32)
+    f = lambda v: np.float32(v)
     return Car(f(length), f(width), f(wheelbase), f(rear_overhang), f(max_steer))
 
 
