@@ -1,0 +1,454 @@
+"""Planning time and quality per method and scenario: the paper's Table II, measured here.
+
+    python benchmarks/plan_time.py                                   # 20 fresh lots per scenario
+    python benchmarks/plan_time.py --cases cases/perpendicular.json cases/parallel.json --json out/plan_time.json
+    python benchmarks/plan_time.py --scenarios parallel --n 50 --methods hybrid_astar,sac --markdown out/table2.md
+    python benchmarks/plan_time.py --cases cases/mixed.json --methods sac --batched
+
+Cases: every case of the ``--cases`` files, grouped by each case's ``scenario`` field (filtered by
+``--scenarios`` when given), or else ``--n`` freshly sampled lots per scenario
+(``jaxpark.sample_cases(name, n, seed)``). Every method plans the *same* cases, moving obstacles
+included: Hybrid A* treats them as static boxes at t = 0, and :func:`jaxpark.check_trajectory`
+judges every trajectory the same way (drivable, collision-free against static, moving and wall
+boxes, strictly / loosely parked at the end).
+
+Methods:
+
+- ``hybrid_astar``: :func:`jaxpark.planners.hybrid_astar.plan` per case; its time is ``plan()``'s
+  own ``time_s`` (the once-per-process Reeds-Shepp table build is reported apart as ``setup_s``).
+- ``sac``, ``dqn``, ``ddqn``: the shipped policy ``POLICIES_DIR/{method}_{scenario}`` (falling back
+  to ``{method}_mixed``, or the directory given by ``--policy METHOD=DIR``), loaded with
+  ``jaxpark.policies.load_policy`` and driven by :func:`jaxpark.make_rollout` (deterministic
+  actions, the policy's own ``EnvConfig``; no auto-reset) until it parks, collides or runs out of
+  ``max_steps``. The rollout is compiled once first (``compile_s``, reported apart), then every
+  case is timed on its own with ``block_until_ready``. A method whose policy directory is
+  missing is skipped with a warning.
+
+``--batched`` also plans all cases of a scenario in one vmapped, jitted call
+(``jax.vmap`` of ``make_rollout`` over ``jaxpark.stack_cases``) and reports cases per second.
+
+Per method and scenario: ``n``, ``median_s``, ``p95_s`` (planning wall time per case),
+``strict_success``, ``loose_success``, ``collision_rate``, mean path length, gear shifts, final
+position and heading errors, and ``per_case`` records. The JSON (``--json``) follows DESIGN.md §7:
+``{"methods": {METHOD: {SCENARIO: {"n", "median_s", "p95_s", "strict_success",
+"loose_success", ...}}}, "machine": {...}, "skipped": {...}, "config": {...}}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import json
+import os
+import platform
+import sys
+import time
+import warnings
+from typing import Sequence
+
+import numpy as np
+
+import jax
+
+import jaxpark
+from jaxpark.cases import Case, pad_case
+from jaxpark.trajectory import Trajectory, check_trajectory, make_rollout, rollout
+
+LEARNED = ("sac", "dqn", "ddqn")
+ALL_METHODS = ("hybrid_astar",) + LEARNED
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# Machine.
+
+def machine() -> dict:
+    """CPU model (``/proc/cpuinfo``), cores, JAX version and backend, Python, platform."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    try:
+        devices = [str(d) for d in jax.devices()]
+    except RuntimeError:
+        devices = []
+    return {"cpu": cpu, "cores": os.cpu_count(), "jax": jax.__version__, "backend": jax.default_backend(),
+            "devices": devices, "python": platform.python_version(), "platform": platform.platform(),
+            "jaxpark": getattr(jaxpark, "__version__", "?")}
+
+
+def machine_line(m: dict) -> str:
+    return f"{m['cpu']}, {m['cores']} cores, jax {m['jax']} ({m['backend']}), python {m['python']}"
+
+
+# ---------------------------------------------------------------------------------------------
+# Cases.
+
+def collect_cases(files: Sequence[str], scenarios: Sequence[str] | None, n: int, seed: int) -> dict[str, list[Case]]:
+    """``{scenario: cases}`` from the files (grouped by each case's ``scenario``) or sampled."""
+    groups: dict[str, list[Case]] = {}
+    if files:
+        for path in files:
+            for case in jaxpark.load_cases(path):
+                if scenarios and case.scenario not in scenarios:
+                    continue
+                groups.setdefault(case.scenario, []).append(case)
+        if not groups:
+            raise SystemExit(f"error: no case of {list(files)} is in the scenarios {list(scenarios or [])}")
+        return groups
+    for name in scenarios or jaxpark.SCENARIOS:
+        groups[name] = jaxpark.sample_cases(name, n, seed)
+    return groups
+
+
+def _common_capacity(cases: Sequence[Case]) -> list[Case]:
+    """Pads a group to one capacity, so one compiled rollout serves all of it."""
+    n = max(c.capacity[0] for c in cases)
+    m = max(c.capacity[1] for c in cases)
+    return [pad_case(c, n, m) for c in cases]
+
+
+# ---------------------------------------------------------------------------------------------
+# Judging and summarising.
+
+def judge(case: Case, traj: Trajectory) -> dict:
+    """One case's record: planning time and what :func:`jaxpark.check_trajectory` says."""
+    check = check_trajectory(case, traj)
+    return {"name": case.name, "time_s": float(traj.time_s), "strict": bool(check.strict), "loose": bool(check.loose),
+            "collision": not check.collision_free, "drivable": bool(check.drivable),
+            "own_success": bool(traj.success), "length_m": float(check.length_m), "gear_shifts": int(check.gear_shifts),
+            "final_position_error_m": float(check.final_position_error),
+            "final_yaw_error_deg": float(np.degrees(abs(check.final_yaw_error))),
+            "drive_s": float(traj.t[-1] - traj.t[0]) if len(traj) else 0.0, "samples": len(traj)}
+
+
+def summarize(records: list[dict]) -> dict:
+    """The DESIGN.md §7 fields (plus quality means) of a list of per-case records."""
+    times = np.array([r["time_s"] for r in records], np.float64)
+    mean = lambda key, rs=records: float(np.mean([r[key] for r in rs])) if rs else None
+    ok = [r for r in records if r["strict"]]
+    return {
+        "n": len(records),
+        "median_s": float(np.median(times)), "p95_s": float(np.percentile(times, 95)),
+        "mean_s": float(times.mean()), "min_s": float(times.min()), "max_s": float(times.max()),
+        "strict_success": mean("strict"), "loose_success": mean("loose"), "collision_rate": mean("collision"),
+        "mean_length_m": mean("length_m"), "mean_gear_shifts": mean("gear_shifts"),
+        "mean_final_position_error_m": mean("final_position_error_m"),
+        "mean_final_yaw_error_deg": mean("final_yaw_error_deg"), "mean_drive_s": mean("drive_s"),
+        "mean_length_m_strict": mean("length_m", ok), "mean_gear_shifts_strict": mean("gear_shifts", ok),
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Methods.
+
+def run_hybrid(cases: list[Case], config) -> tuple[list[dict], dict]:
+    from jaxpark.planners import hybrid_astar
+    records, setup = [], 0.0
+    for case in cases:
+        traj = hybrid_astar.plan(case, config)
+        setup = max(setup, float(traj.info.get("setup_s", 0.0)))
+        records.append(judge(case, traj))
+    return records, {"setup_s": setup}
+
+
+def _policies_module():
+    # importlib so that a stand-in module placed in sys.modules (tests) is found.
+    return importlib.import_module("jaxpark.policies")
+
+
+def load_learned(policy_dir: str, method: str, max_steps: int | None):
+    """``(policy, params)`` of a policy directory (``params`` from its ``EnvConfig``)."""
+    policy = _policies_module().load_policy(policy_dir)
+    got = getattr(policy, "method", method)
+    if got != method:
+        warnings.warn(f"{policy_dir} holds a {got!r} policy, benchmarked under {method!r}")
+    config = policy.env_config
+    if max_steps:
+        config = dataclasses.replace(config, max_steps=int(max_steps))
+    return policy, jaxpark.make_params(config)
+
+
+def run_learned(method: str, policy, params, cases: list[Case], seed: int, batched: bool,
+                runner=None) -> tuple[list[dict], dict]:
+    """Times ``policy`` on each case (after one compiling call, ``compile_s``); ``runner`` is a
+    :func:`jaxpark.make_rollout` of the same policy to reuse (it compiles once per shape)."""
+    runner = runner or make_rollout(params, policy.act)
+    padded = _common_capacity(cases)
+    key = jax.random.key(seed)
+    start = time.perf_counter()
+    jax.block_until_ready(runner(padded[0].strip(), key))
+    extra = {"compile_s": time.perf_counter() - start}
+    records = []
+    for case, p in zip(cases, padded):
+        traj = rollout(params, policy.act, p, key=key, method=method, runner=runner)
+        records.append(judge(case, traj))
+    if batched:
+        extra["batched"] = run_batched(params, policy, padded, seed)
+    return records, extra
+
+
+def run_batched(params, policy, cases: list[Case], seed: int) -> dict:
+    """All ``cases`` in one vmapped jitted rollout: compile, then one timed call."""
+    batch = jaxpark.stack_cases(cases)
+    keys = jax.random.split(jax.random.key(seed), len(cases))
+    fn = jax.jit(jax.vmap(make_rollout(params, policy.act)))
+    start = time.perf_counter()
+    jax.block_until_ready(fn(batch, keys))
+    compile_s = time.perf_counter() - start
+    start = time.perf_counter()
+    rows = jax.block_until_ready(fn(batch, keys))
+    wall = time.perf_counter() - start
+    rows = jax.device_get(rows)
+    return {"n": len(cases), "compile_s": compile_s, "wall_s": wall, "cases_per_s": len(cases) / wall,
+            "env_strict_success": float(np.mean(rows["success"])),
+            "env_loose_success": float(np.mean(rows["loose_success"]))}
+
+
+def policy_dir_for(method: str, scenario: str, policies_dir: str, overrides: dict[str, str]) -> tuple[str | None, str]:
+    """The policy directory of ``method`` for ``scenario``, and a note on how it was chosen."""
+    if method in overrides:
+        d = overrides[method]
+        return (d, "given") if os.path.isdir(d) else (None, f"--policy {method}={d} does not exist")
+    exact = os.path.join(policies_dir, f"{method}_{scenario}")
+    if os.path.isdir(exact):
+        return exact, "exact"
+    mixed = os.path.join(policies_dir, f"{method}_mixed")
+    if os.path.isdir(mixed):
+        return mixed, f"no {exact}; using {mixed}"
+    return None, f"no policy directory {exact}" + (f" (nor {mixed})" if mixed != exact else "")
+
+
+# ---------------------------------------------------------------------------------------------
+# Tables.
+
+def _pct(x):
+    return "–" if x is None else f"{100 * x:.0f}%"
+
+
+def _num(x, fmt="{:.2f}"):
+    return "–" if x is None else fmt.format(x)
+
+
+def _time(x):
+    if x is None:
+        return "–"
+    return f"{x * 1e3:.1f} ms" if x < 1.0 else f"{x:.2f} s"
+
+
+def overall(methods: dict) -> dict:
+    """Per method, the quality summary over all its cases of all scenarios."""
+    out = {}
+    for method, by_scen in methods.items():
+        recs = [r for s in by_scen.values() for r in s.get("per_case", [])]
+        if recs:
+            out[method] = summarize(recs)
+    return out
+
+
+def tables(results: dict, scenarios: Sequence[str]) -> tuple[list[list[str]], list[list[str]], list[list[str]]]:
+    """Rows of (1) Table II (methods x scenarios, time + overall quality), (2) details, (3) batched."""
+    methods = results["methods"]
+    tot = overall(methods)
+    head = ["method"] + [f"{s} median (p95)" for s in scenarios] + \
+        ["strict", "loose", "collision", "length m", "shifts", "pos err m", "yaw err °"]
+    t2 = [head]
+    for method, by_scen in methods.items():
+        row = [method]
+        for s in scenarios:
+            r = by_scen.get(s)
+            row.append(f"{_time(r['median_s'])} ({_time(r['p95_s'])})" if r else "–")
+        o = tot.get(method)
+        row += [_pct(o["strict_success"]), _pct(o["loose_success"]), _pct(o["collision_rate"]),
+                _num(o["mean_length_m"], "{:.1f}"), _num(o["mean_gear_shifts"], "{:.1f}"),
+                _num(o["mean_final_position_error_m"]), _num(o["mean_final_yaw_error_deg"], "{:.1f}")] if o else ["–"] * 7
+        t2.append(row)
+    detail = [["method", "scenario", "n", "median", "p95", "compile/setup", "strict", "loose", "collision",
+               "length m", "shifts", "pos err m", "yaw err °", "drive s"]]
+    for method, by_scen in methods.items():
+        for s in scenarios:
+            r = by_scen.get(s)
+            if not r:
+                continue
+            warm = r.get("compile_s", r.get("setup_s"))
+            detail.append([method, s, str(r["n"]), _time(r["median_s"]), _time(r["p95_s"]), _num(warm, "{:.2f} s"),
+                           _pct(r["strict_success"]), _pct(r["loose_success"]), _pct(r["collision_rate"]),
+                           _num(r["mean_length_m"], "{:.1f}"), _num(r["mean_gear_shifts"], "{:.1f}"),
+                           _num(r["mean_final_position_error_m"]), _num(r["mean_final_yaw_error_deg"], "{:.1f}"),
+                           _num(r["mean_drive_s"], "{:.1f}")])
+    batched = [["method", "scenario", "n", "cases/s", "batch wall", "compile s", "strict (env)"]]
+    for method, by_scen in methods.items():
+        for s in scenarios:
+            b = (by_scen.get(s) or {}).get("batched")
+            if b:
+                batched.append([method, s, str(b["n"]), f"{b['cases_per_s']:.1f}", _time(b["wall_s"]),
+                                f"{b['compile_s']:.1f}", _pct(b["env_strict_success"])])
+    return t2, detail, batched
+
+
+def format_text(rows: list[list[str]]) -> str:
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    line = lambda r: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
+    return "\n".join([line(rows[0]), "  ".join("-" * w for w in widths)] + [line(r) for r in rows[1:]])
+
+
+def format_markdown(rows: list[list[str]]) -> str:
+    out = ["| " + " | ".join(rows[0]) + " |", "|" + "|".join([":--"] + ["--:"] * (len(rows[0]) - 1)) + "|"]
+    out += ["| " + " | ".join(r) + " |" for r in rows[1:]]
+    return "\n".join(out)
+
+
+def report(results: dict, scenarios: Sequence[str], markdown: bool) -> str:
+    t2, detail, batched = tables(results, scenarios)
+    fmt = format_markdown if markdown else format_text
+    m = results["machine"]
+    parts = []
+    if markdown:
+        parts.append("### Planning time per case (Table II) and quality\n")
+        parts.append(f"Machine: {machine_line(m)}. Planning time = wall time of one case (learned: a warm, "
+                     "compiled `make_rollout` call, which scans all `max_steps` steps whatever the episode's length; "
+                     "Hybrid A*: `plan()`'s own time). Success judged by `jaxpark.check_trajectory` for every method.\n")
+    else:
+        parts.append(f"# {machine_line(m)}")
+        parts.append("Table II: planning time per case, median (p95); quality over all scenarios")
+    parts.append(fmt(t2))
+    parts.append("\n" + ("#### Per scenario\n" if markdown else "Per method and scenario:"))
+    parts.append(fmt(detail))
+    if len(batched) > 1:
+        parts.append("\n" + ("#### Batched (one vmapped call per scenario)\n" if markdown else "Batched (one vmapped call per scenario):"))
+        parts.append(fmt(batched))
+    if results.get("skipped"):
+        parts.append("\n" + ("Skipped: " if markdown else "skipped: ") +
+                     "; ".join(f"{k}: {v}" for k, v in results["skipped"].items()))
+    return "\n".join(parts) + "\n"
+
+
+# ---------------------------------------------------------------------------------------------
+
+def main(argv: Sequence[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(prog="benchmarks/plan_time.py", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--cases", nargs="+", default=[], metavar="FILE", help="jaxpark-cases/1 files (several allowed)")
+    parser.add_argument("--scenarios", help="comma-separated scenarios (filters --cases; else which to sample)")
+    parser.add_argument("--n", type=int, default=20, help="lots sampled per scenario without --cases (default 20)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sampled lots and of the rollouts' keys")
+    parser.add_argument("--methods", default=",".join(ALL_METHODS), help=f"comma-separated, of {','.join(ALL_METHODS)}")
+    parser.add_argument("--policies-dir", default="policies", help="where {method}_{scenario} policy dirs live")
+    parser.add_argument("--policy", action="append", default=[], metavar="METHOD=DIR",
+                        help="use this policy directory for METHOD on every scenario (repeatable)")
+    parser.add_argument("--max-steps", type=int, help="override the policies' max_steps (episode length)")
+    parser.add_argument("--hybrid-config", metavar="YAML", help="Hybrid A* config file (default: the planner's defaults)")
+    parser.add_argument("--hybrid-set", action="append", default=[], metavar="KEY=VALUE", help="Hybrid A* config override")
+    parser.add_argument("--batched", action="store_true", help="also plan each scenario's cases in one vmapped call")
+    parser.add_argument("--json", metavar="OUT", help="write the results (DESIGN.md §7 schema) here")
+    parser.add_argument("--markdown", metavar="OUT", help="write the tables as Markdown here")
+    args = parser.parse_args(argv)
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    for m in methods:
+        if m not in ALL_METHODS:
+            parser.error(f"unknown method {m!r}; choose from {', '.join(ALL_METHODS)}")
+    scenarios = [s.strip() for s in args.scenarios.split(",")] if args.scenarios else None
+    if scenarios and not args.cases:
+        for s in scenarios:
+            if s not in jaxpark.SCENARIOS:
+                parser.error(f"unknown scenario {s!r}; choose from {', '.join(jaxpark.SCENARIOS)}")
+    if args.n < 1:
+        parser.error("--n must be at least 1")
+    overrides = {}
+    for item in args.policy:
+        if "=" not in item:
+            parser.error(f"--policy takes METHOD=DIR, got {item!r}")
+        k, v = item.split("=", 1)
+        if k not in LEARNED:
+            parser.error(f"--policy {item!r}: METHOD must be one of {', '.join(LEARNED)}")
+        overrides[k] = v
+
+    info = machine()
+    log(f"# {machine_line(info)}")
+    try:
+        groups = collect_cases(args.cases, scenarios, args.n, args.seed)
+    except jaxpark.CaseError as e:
+        parser.exit(2, f"error: {e}\n")
+    scen_order = [s for s in (scenarios or list(jaxpark.SCENARIOS)) if s in groups] + \
+        [s for s in groups if s not in (scenarios or jaxpark.SCENARIOS)]
+    log("cases: " + ", ".join(f"{s} {len(groups[s])}" for s in scen_order))
+
+    results: dict = {"methods": {}, "machine": info, "skipped": {},
+                     "config": {"cases": list(args.cases), "scenarios": scen_order, "n": args.n, "seed": args.seed,
+                                "methods": methods, "policies_dir": args.policies_dir, "batched": args.batched,
+                                "max_steps": args.max_steps, "command": " ".join(sys.argv)}}
+    for method in methods:
+        by_scen: dict = {}
+        if method == "hybrid_astar":
+            try:
+                from jaxpark.planners import hybrid_astar
+                cfg = hybrid_astar.load_hybrid_astar_config(args.hybrid_config, args.hybrid_set) \
+                    if (args.hybrid_config or args.hybrid_set) else None
+            except ImportError as e:
+                msg = f"jaxpark.planners.hybrid_astar is not importable ({e})"
+                warnings.warn(f"skipping hybrid_astar: {msg}")
+                results["skipped"][method] = msg
+                continue
+            for sc in scen_order:
+                log(f"hybrid_astar / {sc}: {len(groups[sc])} cases")
+                records, extra = run_hybrid(groups[sc], cfg)
+                by_scen[sc] = {**summarize(records), **extra, "per_case": records}
+                if args.batched:
+                    by_scen[sc]["batched"] = None  # a sequential search: nothing to vmap
+        else:
+            found = {sc: policy_dir_for(method, sc, args.policies_dir, overrides) for sc in scen_order}
+            if all(d is None for d, _ in found.values()):
+                looked = ", ".join(sorted({os.path.join(args.policies_dir, f"{method}_{sc}") for sc in scen_order + ["mixed"]}))
+                msg = (f"no policy directory for {method} (looked for {looked}" + (f"; --policy {overrides[method]}" if method in overrides else "")
+                       + "); train one or pass --policy METHOD=DIR")
+                warnings.warn(f"skipping {method}: {msg}")
+                results["skipped"][method] = msg
+                continue
+            loaded: dict = {}  # policy dir -> (policy, params, runner), shared by the scenarios that use it
+            for sc in scen_order:
+                policy_dir, note = found[sc]
+                if policy_dir is None:
+                    warnings.warn(f"skipping {method} on {sc}: {note}")
+                    results["skipped"][f"{method}/{sc}"] = note
+                    continue
+                if note not in ("exact", "given"):
+                    log(f"{method} / {sc}: {note}")
+                if policy_dir not in loaded:
+                    try:
+                        policy, params = load_learned(policy_dir, method, args.max_steps)
+                    except (ImportError, FileNotFoundError, OSError, ValueError, KeyError) as e:
+                        warnings.warn(f"skipping {method} on {sc}: cannot load {policy_dir}: {e}")
+                        results["skipped"][f"{method}/{sc}"] = f"cannot load {policy_dir}: {e}"
+                        continue
+                    loaded[policy_dir] = (policy, params, make_rollout(params, policy.act))
+                policy, params, runner = loaded[policy_dir]
+                log(f"{method} / {sc}: {len(groups[sc])} cases, policy {policy_dir}")
+                records, extra = run_learned(method, policy, params, groups[sc], args.seed, args.batched, runner)
+                by_scen[sc] = {**summarize(records), **extra, "policy": policy_dir, "per_case": records}
+        if by_scen:
+            results["methods"][method] = by_scen
+
+    text = report(results, scen_order, markdown=False)
+    print(text, end="")
+    if args.markdown:
+        os.makedirs(os.path.dirname(os.path.abspath(args.markdown)), exist_ok=True)
+        with open(args.markdown, "w", encoding="utf-8") as f:
+            f.write(report(results, scen_order, markdown=True))
+        log(f"wrote {args.markdown}")
+    if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump(results, f, indent=1)
+        log(f"wrote {args.json}")
+    return results
+
+
+if __name__ == "__main__":
+    main()

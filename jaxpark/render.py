@@ -1,0 +1,760 @@
+"""Pictures of parking lots and trajectories (matplotlib, Agg backend), animations and learning curves.
+
+Library functions:
+
+- :func:`draw_case` ``(ax, case, trajectory=None)``: one lot, top-down: the walls, static
+  obstacles as filled boxes, moving obstacles with their paths over the episode (dotted), the spot
+  as a dashed rectangle with an arrow for its heading, the start pose, and the trajectory coloured
+  by gear (forward / reverse) with the car's footprint every ~1 s.
+- :func:`render_cases` ``(cases, trajectories, out)``: several lots side by side in a grid (like
+  the paper's Fig. 2), each titled with its name, method, strict success and times.
+- :func:`animate` ``(case, trajectory, out_gif)``: one episode as a GIF (pillow writer): the car's
+  footprint and the moving obstacles move.
+- :func:`plot_learning_curves` ``(metrics_jsonl_paths, out_png)``: strict / loose success, return
+  and alpha against env steps and wall time, one line per run.
+- :func:`plan_cases` ``(cases, method, policy_dir=None)``: trajectories of Hybrid A* or of a
+  shipped learned policy (``jaxpark.policies.load_policy``) on the cases.
+
+Command line::
+
+    python -m jaxpark.render --cases cases/perpendicular.json --out lots.png            # lots only
+    python -m jaxpark.render --cases FILE --method hybrid_astar --out fig2.png           # plan + draw
+    python -m jaxpark.render --cases FILE --method sac --policy policies/sac_mixed --out sac.png
+    python -m jaxpark.render --cases FILE --trajectory plans/ --out plans.png            # plan's DIR
+    python -m jaxpark.render --cases FILE --case perp-003 --method hybrid_astar --out ep.gif
+    python -m jaxpark.render --metrics runs/a/metrics.jsonl runs/b/metrics.jsonl --out curves.png
+
+"Strict" in a title is judged by :func:`jaxpark.check_trajectory` (drivable, collision-free
+against static, moving and wall boxes, and strictly parked at the end), the same judge for every
+method.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import os
+import re
+import sys
+import time
+import warnings
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib import animation  # noqa: E402
+from matplotlib.collections import LineCollection, PolyCollection  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import FancyArrow, Patch, Polygon, Rectangle  # noqa: E402
+from matplotlib.ticker import EngFormatter  # noqa: E402
+
+from jaxpark.cases import Case, CaseError, load_cases, pad_case  # noqa: E402
+from jaxpark.trajectory import Trajectory, TrajectoryCheck, check_trajectory, path_stats  # noqa: E402
+
+LEARNED_METHODS = ("sac", "dqn", "ddqn")
+METHODS = ("hybrid_astar",) + LEARNED_METHODS
+
+# Colours (colour-blind friendly: blue / vermilion for the gears).
+C_FLOOR, C_WALL = "#f5f4ef", "#3b3b3b"
+C_OBST, C_OBST_EDGE = "#9aa0a6", "#4a4f55"
+C_SPOT = "#1b9e77"
+C_START = "#6c5ce7"
+C_MOVING = "#e69f00"
+C_FORWARD, C_REVERSE = "#0072b2", "#d55e00"
+C_OK, C_FAIL = "#1b7f3b", "#b00020"
+
+
+# ---------------------------------------------------------------------------------------------
+# Geometry helpers (NumPy: drawing must not compile anything).
+
+def _corners(box) -> np.ndarray:
+    """Corners ``[..., 4, 2]`` of boxes ``[..., 5]`` (same order as ``geometry.box_corners``)."""
+    box = np.asarray(box, np.float64)
+    x, y, yaw, length, width = (box[..., i] for i in range(5))
+    c, s = np.cos(yaw), np.sin(yaw)
+    along = np.array([-0.5, 0.5, 0.5, -0.5])
+    across = np.array([-0.5, -0.5, 0.5, 0.5])
+    lx, ly = along * length[..., None], across * width[..., None]
+    return np.stack([x[..., None] + lx * c[..., None] - ly * s[..., None],
+                     y[..., None] + lx * s[..., None] + ly * c[..., None]], axis=-1)
+
+
+def _footprints(case: Case, x, y, yaw) -> np.ndarray:
+    """Footprint boxes ``[T, 5]`` of the case's car at rear-axle poses (DESIGN.md §1)."""
+    car = case.car
+    length, width, rear = float(car.length), float(car.width), float(car.rear_overhang)
+    off = 0.5 * length - rear
+    x, y, yaw = (np.atleast_1d(np.asarray(a, np.float64)) for a in (x, y, yaw))
+    return np.stack([x + off * np.cos(yaw), y + off * np.sin(yaw), yaw,
+                     np.full_like(x, length), np.full_like(x, width)], axis=-1)
+
+
+def moving_track(case: Case, n_samples: int, dt: float) -> np.ndarray:
+    """Real moving boxes ``[n_samples, M_real, 7]`` at ``t = k dt``: a NumPy twin of
+    :func:`jaxpark.env.move_obstacles` (constant velocity, a component flips when the centre
+    would leave the lot, yaw kept)."""
+    moving = np.asarray(case.moving, np.float64)[np.asarray(case.moving_mask, bool)]
+    lot = np.asarray(case.lot, np.float64)
+    out = np.empty((max(n_samples, 1),) + moving.shape)
+    cur = moving.copy()
+    out[0] = cur
+    for k in range(1, n_samples):
+        vel = cur[:, 5:7]
+        ahead = cur[:, :2] + vel * dt
+        vel = np.where((ahead < 0.0) | (ahead > lot), -vel, vel)
+        cur = cur.copy()
+        cur[:, :2] += vel * dt
+        cur[:, 5:7] = vel
+        out[k] = cur
+    return out
+
+
+def _gear_signs(traj: Trajectory) -> np.ndarray:
+    """+1 / -1 per sample interval (forward / reverse); standstill intervals take a neighbour's."""
+    dx, dy = np.diff(traj.x), np.diff(traj.y)
+    mid = traj.yaw[:-1] + 0.5 * np.angle(np.exp(1j * np.diff(traj.yaw)))
+    ds = dx * np.cos(mid) + dy * np.sin(mid)
+    sign = np.sign(ds)
+    sign[np.abs(ds) < 1e-6] = 0.0
+    speed_sign = np.sign(traj.v[1:])
+    sign = np.where(sign == 0, speed_sign, sign)
+    # Fill the remaining zeros forward, then backward.
+    last = 1.0
+    for i in range(sign.size):
+        if sign[i] == 0:
+            sign[i] = last
+        last = sign[i]
+    return sign
+
+
+def _sample_gear(traj: Trajectory) -> np.ndarray:
+    """+1 / -1 per sample (the gear of the interval that ends there; the first takes the next)."""
+    if len(traj) < 2:
+        return np.ones(len(traj))
+    seg = _gear_signs(traj)
+    return np.concatenate([seg[:1], seg])
+
+
+# ---------------------------------------------------------------------------------------------
+# Drawing.
+
+def _fmt_time(seconds: float) -> str:
+    if seconds < 1e-3:
+        return f"{seconds * 1e6:.0f} µs"
+    if seconds < 1.0:
+        return f"{seconds * 1e3:.0f} ms"
+    return f"{seconds:.2f} s"
+
+
+def _title_of(case: Case, traj: Trajectory | None, check: TrajectoryCheck | None, method: str | None):
+    name = case.name or "case"
+    if traj is None:
+        scen = f" ({case.scenario})" if case.scenario else ""
+        return f"{name}{scen}", C_WALL
+    method = method or traj.method or "trajectory"
+    line1 = f"{name} · {method}"
+    parts = []
+    if check is not None:
+        parts.append("strict ✓" if check.strict else ("loose ✓, strict ✗" if check.loose else "strict ✗"))
+        if not check.collision_free:
+            parts.append("collision")
+    if traj.time_s:
+        parts.append(f"plan {_fmt_time(traj.time_s)}")
+    if len(traj):
+        parts.append(f"drive {traj.t[-1] - traj.t[0]:.1f} s")
+    colour = C_WALL if check is None else (C_OK if check.strict else C_FAIL)
+    return line1 + ("\n" + " · ".join(parts) if parts else ""), colour
+
+
+def _collision_index(check: TrajectoryCheck, traj: Trajectory) -> int | None:
+    """The sample nearest to the first collision that ``check`` reports (None without one)."""
+    if check.collision_free:
+        return None
+    for p in check.problems:
+        m = re.search(r"collides with .* at t = ([-+0-9.eE]+) s", p)
+        if m:
+            t = float(m.group(1))
+            return int(np.clip(np.searchsorted(traj.t - traj.t[0], t - 1e-9), 0, len(traj) - 1))
+    return len(traj) - 1
+
+
+def _draw_box(ax, box, **kw):
+    patch = Polygon(_corners(box), closed=True, **kw)
+    ax.add_patch(patch)
+    return patch
+
+
+def _draw_arrow(ax, x, y, yaw, length, colour, width=0.12, zorder=5, alpha=1.0):
+    dx, dy = length * math.cos(yaw), length * math.sin(yaw)
+    ax.add_patch(FancyArrow(x, y, dx, dy, width=width, head_width=3.2 * width, head_length=3.0 * width,
+                            length_includes_head=True, color=colour, zorder=zorder, alpha=alpha, lw=0))
+
+
+def draw_case(ax, case: Case, trajectory: Trajectory | None = None, *, check: TrajectoryCheck | None = None,
+              method: str | None = None, title: str | bool | None = True, footprint_every_s: float = 1.0,
+              moving_horizon_s: float = 20.0, dt: float = 0.1, show_footprints: bool = True,
+              show_path: bool = True, show_end: bool = True, moving_at_start: bool = True) -> None:
+    """Draws one lot (and a trajectory on it) top-down on a matplotlib ``ax``.
+
+    Args:
+      case: an unbatched :class:`~jaxpark.cases.Case`.
+      trajectory: optional :class:`~jaxpark.trajectory.Trajectory` (rear-axle poses); its path is
+        coloured by gear (forward blue, reverse vermilion) and the car's footprint is drawn every
+        ``footprint_every_s`` seconds and at the end.
+      check: the :func:`~jaxpark.check_trajectory` result for the title and the collision mark
+        (a red footprint and cross where the first collision happens); computed when ``None`` and
+        a trajectory is given; ``False`` skips it.
+      method: the method name for the title (default: ``trajectory.method``).
+      title: ``True`` for the default title (name, method, strict success, plan and drive time),
+        a string for a custom one, ``False``/``None`` for none.
+      moving_horizon_s: how far the paths of moving obstacles are drawn without a trajectory
+        (with one they cover the episode).
+      moving_at_start: draw the moving boxes filled at their t = 0 place (else only outlined,
+        as :func:`animate` does, which draws them moving).
+    """
+    if check is None and trajectory is not None and len(trajectory):
+        check = check_trajectory(case, trajectory)
+    check = check or None  # False: not judged
+    lot_w, lot_h = (float(v) for v in np.asarray(case.lot))
+    wall = 0.35
+    ax.add_patch(Rectangle((-wall, -wall), lot_w + 2 * wall, lot_h + 2 * wall, facecolor=C_WALL, edgecolor="none", zorder=0))
+    ax.add_patch(Rectangle((0, 0), lot_w, lot_h, facecolor=C_FLOOR, edgecolor="none", zorder=0.1))
+
+    # Static obstacles.
+    obstacles = np.asarray(case.obstacles)[np.asarray(case.obstacle_mask, bool)]
+    if len(obstacles):
+        ax.add_collection(PolyCollection(_corners(obstacles), closed=True, facecolors=C_OBST,
+                                         edgecolors=C_OBST_EDGE, linewidths=0.8, zorder=2))
+
+    # The spot: dashed rectangle and heading arrow.
+    spot = np.asarray(case.spot, np.float64)
+    _draw_box(ax, spot, fill=True, facecolor=C_SPOT, alpha=0.10, edgecolor="none", zorder=1)
+    _draw_box(ax, spot, fill=False, edgecolor=C_SPOT, linestyle=(0, (4, 2.5)), linewidth=1.6, zorder=3)
+    _draw_arrow(ax, spot[0] - 0.25 * spot[3] * math.cos(spot[2]), spot[1] - 0.25 * spot[3] * math.sin(spot[2]),
+                spot[2], 0.5 * spot[3], C_SPOT, width=0.1, zorder=3, alpha=0.9)
+
+    # Moving obstacles: box at t = 0, dotted path of the centre, faint box at the end.
+    n_moving = int(np.asarray(case.moving_mask).sum())
+    if n_moving:
+        if trajectory is not None and len(trajectory) > 1:
+            step, n = trajectory.dt, len(trajectory)
+        else:
+            step, n = dt, int(round(moving_horizon_s / dt)) + 1
+        track = moving_track(case, n, step)
+        for j in range(n_moving):
+            ax.plot(track[:, j, 0], track[:, j, 1], linestyle=(0, (1, 2)), color=C_MOVING, lw=1.3, zorder=2.5)
+            _draw_box(ax, track[-1, j, :5], fill=False, edgecolor=C_MOVING, linestyle=(0, (1, 1.5)), lw=1.0, zorder=2.5)
+            if moving_at_start:
+                _draw_box(ax, track[0, j, :5], facecolor=C_MOVING, edgecolor="#8a5a00", lw=0.8, zorder=4)
+            else:
+                _draw_box(ax, track[0, j, :5], fill=False, edgecolor=C_MOVING, linestyle=(0, (1, 1.5)), lw=1.0, zorder=2.5)
+
+    # Start pose.
+    start = np.asarray(case.start, np.float64)
+    foot0 = _footprints(case, *start)[0]
+    _draw_box(ax, foot0, facecolor=C_START, alpha=0.18, edgecolor="none", zorder=3)
+    _draw_box(ax, foot0, fill=False, edgecolor=C_START, lw=1.4, zorder=6)
+    _draw_arrow(ax, foot0[0], foot0[1], start[2], 0.45 * foot0[3], C_START, width=0.09, zorder=6)
+
+    if trajectory is not None and len(trajectory):
+        traj = trajectory
+        gear = _sample_gear(traj)
+        if show_footprints and len(traj) > 1:
+            every = max(1, int(round(footprint_every_s / max(traj.dt, 1e-9)))) if footprint_every_s > 0 else 0
+            idx = list(range(every, len(traj) - 1, every)) if every else []
+            if idx:
+                feet = _corners(_footprints(case, traj.x[idx], traj.y[idx], traj.yaw[idx]))
+                cols = [C_FORWARD if gear[i] > 0 else C_REVERSE for i in idx]
+                ax.add_collection(PolyCollection(feet, closed=True, facecolors="none", edgecolors=cols,
+                                                 linewidths=0.7, alpha=0.55, zorder=4))
+        if show_path and len(traj) > 1:
+            pts = np.stack([traj.x, traj.y], axis=-1)
+            segs = np.stack([pts[:-1], pts[1:]], axis=1)
+            seg_gear = _gear_signs(traj)
+            cols = [C_FORWARD if g > 0 else C_REVERSE for g in seg_gear]
+            ax.add_collection(LineCollection(segs, colors=cols, linewidths=2.0, zorder=7, capstyle="round"))
+        if show_end:  # final pose
+            end_foot = _footprints(case, traj.x[-1], traj.y[-1], traj.yaw[-1])[0]
+            end_col = C_FORWARD if gear[-1] > 0 else C_REVERSE
+            _draw_box(ax, end_foot, facecolor=end_col, alpha=0.28, edgecolor="none", zorder=5)
+            _draw_box(ax, end_foot, fill=False, edgecolor=end_col, lw=1.5, zorder=6)
+            _draw_arrow(ax, end_foot[0], end_foot[1], traj.yaw[-1], 0.45 * end_foot[3], end_col, width=0.09, zorder=6)
+        hit = _collision_index(check, traj) if check and show_end else None
+        if hit is not None:
+            foot = _footprints(case, traj.x[hit], traj.y[hit], traj.yaw[hit])[0]
+            _draw_box(ax, foot, fill=False, edgecolor=C_FAIL, lw=2.0, zorder=8)
+            ax.plot(foot[0], foot[1], marker="X", color=C_FAIL, markersize=9, markeredgecolor="white", zorder=9)
+
+    ax.set_xlim(-wall - 0.1, lot_w + wall + 0.1)
+    ax.set_ylim(-wall - 0.1, lot_h + wall + 0.1)
+    ax.set_aspect("equal")
+    ticks = np.arange(0, max(lot_w, lot_h) + 1e-6, 5.0)
+    ax.set_xticks(ticks[ticks <= lot_w + 1e-6])
+    ax.set_yticks(ticks[ticks <= lot_h + 1e-6])
+    ax.tick_params(labelsize=7, length=2, colors="#666666")
+    for s in ax.spines.values():
+        s.set_visible(False)
+    if title:
+        if isinstance(title, str):
+            ax.set_title(title, fontsize=9)
+        else:
+            text, colour = _title_of(case, trajectory, check, method)
+            ax.set_title(text, fontsize=9, color=colour)
+
+
+def _legend_handles(with_trajectory: bool, with_moving: bool):
+    handles = [Patch(facecolor=C_OBST, edgecolor=C_OBST_EDGE, label="obstacle"),
+               Patch(facecolor=C_SPOT, alpha=0.25, edgecolor=C_SPOT, linestyle="--", label="spot"),
+               Patch(facecolor=C_START, alpha=0.3, edgecolor=C_START, label="start")]
+    if with_moving:
+        handles.append(Line2D([], [], color=C_MOVING, linestyle=":", marker="s", markersize=6, label="moving obstacle"))
+    if with_trajectory:
+        handles += [Line2D([], [], color=C_FORWARD, lw=2, label="forward"),
+                    Line2D([], [], color=C_REVERSE, lw=2, label="reverse")]
+    return handles
+
+
+def render_cases(cases: Sequence[Case], trajectories: Sequence[Trajectory | None] | None = None,
+                 out: str | os.PathLike = "cases.png", *, methods: Sequence[str | None] | None = None,
+                 checks: Sequence[TrajectoryCheck | None] | None = None, ncols: int | None = None,
+                 panel_inches: float = 3.6, dpi: int = 130, suptitle: str | None = None) -> str:
+    """Draws ``cases`` (with their ``trajectories``, ``None`` entries allowed) side by side in a
+    grid and saves the figure to ``out`` (any format matplotlib writes: .png, .pdf, .svg).
+    Returns ``out``."""
+    cases = list(cases)
+    if not cases:
+        raise ValueError("render_cases needs at least one case")
+    trajectories = list(trajectories) if trajectories is not None else [None] * len(cases)
+    if len(trajectories) != len(cases):
+        raise ValueError(f"{len(cases)} cases but {len(trajectories)} trajectories")
+    methods = list(methods) if methods is not None else [None] * len(cases)
+    checks = list(checks) if checks is not None else [None] * len(cases)
+    n = len(cases)
+    ncols = ncols or (n if n <= 3 else (2 if n == 4 else 3))
+    ncols = min(ncols, n)
+    nrows = math.ceil(n / ncols)
+    has_traj = any(t is not None for t in trajectories)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(panel_inches * ncols, panel_inches * nrows + 0.55 + (0.3 if has_traj else 0)),
+                             squeeze=False)
+    for i, ax in enumerate(axes.flat):
+        if i >= n:
+            ax.axis("off")
+            continue
+        draw_case(ax, cases[i], trajectories[i], check=checks[i], method=methods[i])
+    with_moving = any(int(np.asarray(c.moving_mask).sum()) for c in cases)
+    fig.legend(handles=_legend_handles(has_traj, with_moving), loc="lower center", ncol=6, fontsize=8, frameon=False)
+    if suptitle:
+        fig.suptitle(suptitle, fontsize=11)
+    fig.tight_layout(rect=(0, 0.05 if nrows == 1 else 0.035, 1, 0.96 if suptitle else 1))
+    out = os.fspath(out)
+    _ensure_dir(out)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return out
+
+
+def animate(case: Case, trajectory: Trajectory | None, out_gif: str | os.PathLike, *, fps: float | None = None,
+            max_frames: int = 120, dpi: int = 80, inches: float = 5.0, duration_s: float = 10.0,
+            dt: float = 0.1, method: str | None = None) -> str:
+    """Animates one episode to a GIF (matplotlib's pillow writer): the car's footprint drives the
+    trajectory and the moving obstacles move; the path is drawn faintly behind. Without a
+    trajectory only the moving obstacles move (for ``duration_s``). Frames are every k-th sample
+    (at most ``max_frames``), played at about real time (``fps``, at most 20). Returns the path."""
+    out_gif = os.fspath(out_gif)
+    if trajectory is not None and len(trajectory):
+        n, step = len(trajectory), (trajectory.dt or dt)
+    else:
+        trajectory, n, step = None, int(round(duration_s / dt)) + 1, dt
+    stride = max(1, math.ceil(n / max_frames))
+    frames = list(range(0, n, stride))
+    if frames[-1] != n - 1:
+        frames.append(n - 1)
+    fps = fps or min(20.0, 1.0 / (step * stride))
+    fig, ax = plt.subplots(figsize=(inches, inches + 0.4))
+    check = check_trajectory(case, trajectory) if trajectory is not None else None
+    draw_case(ax, case, trajectory, check=check, method=method, show_footprints=False, show_end=False,
+              moving_at_start=False)
+    # Fade the drawn path: the moving car is the subject.
+    for coll in ax.collections:
+        if isinstance(coll, LineCollection):
+            coll.set_alpha(0.35)
+    track = moving_track(case, n, step)
+    mov_patches = [_draw_box(ax, track[0, j, :5], facecolor=C_MOVING, edgecolor="#8a5a00", lw=1.0, zorder=8)
+                   for j in range(track.shape[1])]
+    car_patch = None
+    if trajectory is not None:
+        gear = _sample_gear(trajectory)
+        feet = _footprints(case, trajectory.x, trajectory.y, trajectory.yaw)
+        car_patch = _draw_box(ax, feet[0], facecolor=C_FORWARD, alpha=0.55, edgecolor="#102030", lw=1.2, zorder=9)
+        hit = _collision_index(check, trajectory) if check else None
+    clock = ax.text(0.02, 0.975, "", transform=ax.transAxes, ha="left", va="top", fontsize=9, zorder=10,
+                    bbox=dict(boxstyle="round,pad=0.25", facecolor="white", alpha=0.8, edgecolor="none"))
+    fig.tight_layout()
+
+    def update(k):
+        artists = [clock]
+        for j, p in enumerate(mov_patches):
+            p.set_xy(_corners(track[k, j, :5]))
+            artists.append(p)
+        if car_patch is not None:
+            car_patch.set_xy(_corners(feet[k]))
+            car_patch.set_facecolor(C_FORWARD if gear[k] > 0 else C_REVERSE)
+            crashed = hit is not None and k >= hit
+            car_patch.set_edgecolor(C_FAIL if crashed else "#102030")
+            car_patch.set_linewidth(2.2 if crashed else 1.2)
+            artists.append(car_patch)
+            v = trajectory.v[k]
+            clock.set_text(f"t = {k * step:4.1f} s   v = {v:+.2f} m/s   {'D' if gear[k] > 0 else 'R'}"
+                           + ("   collision" if crashed else ""))
+        else:
+            clock.set_text(f"t = {k * step:4.1f} s")
+        return artists
+
+    anim = animation.FuncAnimation(fig, update, frames=frames, blit=False)
+    _ensure_dir(out_gif)
+    anim.save(out_gif, writer=animation.PillowWriter(fps=fps), dpi=dpi)
+    plt.close(fig)
+    return out_gif
+
+
+# ---------------------------------------------------------------------------------------------
+# Learning curves.
+
+_STEP_KEYS = ("env_steps", "env_step", "steps", "step", "total_steps", "timesteps", "global_step")
+_WALL_KEYS = ("wall_s", "wall_time_s", "wall_time", "elapsed_s", "time_s", "elapsed", "time")
+_CURVES = {  # panel -> metric names matched against the last component of a (flattened) key
+    "strict": ("strict_success", "strict"),
+    "loose": ("loose_success", "loose"),
+    "return": ("return", "episode_return", "mean_return", "ep_return"),
+    "alpha": ("alpha",),
+}
+
+
+def _flatten(record: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in record.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "/"))
+        elif isinstance(v, (int, float)) and not isinstance(v, bool) and v is not None:
+            out[key] = float(v)
+    return out
+
+
+def _leaf(key: str) -> str:
+    leaf = key.replace(".", "/").split("/")[-1]
+    for prefix in ("eval_", "train_", "mean_"):
+        if leaf.startswith(prefix) and leaf[len(prefix):]:
+            leaf = leaf[len(prefix):]
+    return leaf
+
+
+def read_metrics(path: str | os.PathLike) -> list[dict]:
+    """The records of a ``metrics.jsonl`` (one JSON object a line; nested objects flattened to
+    ``a/b`` keys, non-numbers dropped, blank or broken lines skipped with a warning)."""
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"{path}: no such metrics file")
+    records = []
+    with open(path, encoding="utf-8") as f:
+        for i, line in enumerate(f, 1):
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError as e:
+                warnings.warn(f"{path}:{i}: skipping a line that is not JSON ({e})")
+                continue
+            if isinstance(rec, dict):
+                records.append(_flatten(rec))
+    return records
+
+
+def _series(records: list[dict], x_keys: Sequence[str], names: Sequence[str]):
+    """``{metric_key: (x, y)}`` for every key whose leaf is one of ``names`` (x from the first
+    ``x_keys`` present in a record)."""
+    keys = sorted({k for r in records for k in r if _leaf(k) in names and k not in _STEP_KEYS + _WALL_KEYS})
+    out = {}
+    for key in keys:
+        xs, ys = [], []
+        for r in records:
+            if key not in r or not math.isfinite(r[key]):
+                continue
+            x = next((r[k] for k in x_keys if k in r), None)
+            if x is None:
+                continue
+            xs.append(x), ys.append(r[key])
+        if xs:
+            order = np.argsort(xs, kind="stable")
+            out[key] = (np.asarray(xs)[order], np.asarray(ys)[order])
+    return out
+
+
+def plot_learning_curves(metrics_jsonl_paths: Sequence[str | os.PathLike] | str, out_png: str | os.PathLike, *,
+                         labels: Sequence[str] | None = None, dpi: int = 120) -> str:
+    """Plots learning curves of one or more runs: success (strict solid, loose dashed), return and
+    the SAC temperature alpha (log scale), against env steps (top row) and wall time (bottom row).
+
+    Each ``metrics.jsonl`` holds one JSON object a line. Accepted keys (nested objects are
+    flattened, so ``{"eval": {"strict_success": ..}}`` works too): x axes ``env_steps`` (or
+    ``steps``/``step``/``total_steps``) and ``wall_s`` (or ``wall_time``/``elapsed_s``/``time_s``);
+    metrics whose last key part (less an ``eval_``/``train_`` prefix) is ``strict_success``,
+    ``loose_success``, ``return``/``episode_return`` or ``alpha``. A metric missing from a run is
+    left out of its panel. Returns ``out_png``.
+    """
+    if isinstance(metrics_jsonl_paths, (str, os.PathLike)):
+        metrics_jsonl_paths = [metrics_jsonl_paths]
+    paths = [os.fspath(p) for p in metrics_jsonl_paths]
+    if not paths:
+        raise ValueError("plot_learning_curves needs at least one metrics.jsonl")
+    runs = [read_metrics(p) for p in paths]
+    if labels is None:
+        labels = [_run_label(p) for p in paths]
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.6), squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    panels = [("success", ("strict", "loose")), ("return", ("return",)), ("alpha", ("alpha",))]
+    plotted = np.zeros((2, 3), bool)
+    for row, (x_keys, x_label, x_scale) in enumerate([(_STEP_KEYS, "env steps", 1.0), (_WALL_KEYS, "wall time (min)", 1 / 60)]):
+        for col, (panel, metrics) in enumerate(panels):
+            ax = axes[row, col]
+            for r, (records, label) in enumerate(zip(runs, labels)):
+                colour = colours[r % len(colours)]
+                for metric in metrics:
+                    series = _series(records, x_keys, _CURVES[metric])
+                    styles = ["-", "--", ":", "-."]
+                    for s, (key, (x, y)) in enumerate(series.items()):
+                        style = "--" if metric == "loose" else styles[s % len(styles)]
+                        name = f"{label} {metric}" if panel == "success" else label
+                        if len(series) > 1:
+                            name = f"{name} [{key}]"
+                        ax.plot(x * x_scale, y, style, color=colour, lw=1.5, label=name, marker="." if len(x) < 30 else None)
+                        plotted[row, col] = True
+            ax.set_xlabel(x_label, fontsize=9)
+            ax.set_ylabel({"success": "success rate", "return": "episode return", "alpha": "alpha (SAC temperature)"}[panel], fontsize=9)
+            ax.grid(True, alpha=0.3)
+            ax.tick_params(labelsize=8)
+            if row == 0:
+                ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+            if panel == "success":
+                ax.set_ylim(-0.03, 1.03)
+            if panel == "alpha" and plotted[row, col]:
+                ax.set_yscale("log")
+            if not plotted[row, col]:
+                ax.text(0.5, 0.5, "not logged", transform=ax.transAxes, ha="center", va="center", color="#999999")
+            elif col == 0 or len(runs) > 1:
+                ax.legend(fontsize=7, loc="best")
+    axes[0, 0].set_title("success (strict —, loose - -)", fontsize=10)
+    axes[0, 1].set_title("return", fontsize=10)
+    axes[0, 2].set_title("alpha", fontsize=10)
+    if not plotted.any():
+        warnings.warn(f"no known metric found in {paths}; keys seen: {sorted({k for r in runs for rec in r for k in rec})[:20]}")
+    fig.tight_layout()
+    out_png = os.fspath(out_png)
+    _ensure_dir(out_png)
+    fig.savefig(out_png, dpi=dpi)
+    plt.close(fig)
+    return out_png
+
+
+def _run_label(path: str) -> str:
+    parent = os.path.basename(os.path.dirname(os.path.abspath(path)))
+    return parent or os.path.basename(path)
+
+
+# ---------------------------------------------------------------------------------------------
+# Planning for the pictures.
+
+def _policies_module():
+    # importlib (not `from jaxpark import policies`) so that tests can swap the module in sys.modules.
+    return importlib.import_module("jaxpark.policies")
+
+
+def _common_capacity(cases: Sequence[Case]) -> list[Case]:
+    n = max(c.capacity[0] for c in cases)
+    m = max(c.capacity[1] for c in cases)
+    return [pad_case(c, n, m) for c in cases]
+
+
+def plan_cases(cases: Sequence[Case], method: str, policy_dir: str | None = None,
+               hybrid_config=None, key_seed: int = 0) -> list[Trajectory]:
+    """Trajectories of ``method`` on ``cases``.
+
+    ``hybrid_astar``: :func:`jaxpark.planners.hybrid_astar.plan` per case (``hybrid_config``: a
+    ``HybridAStarConfig``, a YAML path or ``None``). ``sac``/``dqn``/``ddqn``: the policy in
+    ``policy_dir`` (``jaxpark.policies.load_policy``) driven by :func:`jaxpark.make_rollout` on
+    each case, compiled once on the first case (so each ``time_s`` is a warm rollout).
+    """
+    import jax
+
+    from jaxpark.env import make_params
+    from jaxpark.trajectory import make_rollout, rollout
+
+    cases = list(cases)
+    if method == "hybrid_astar":
+        from jaxpark.planners import hybrid_astar
+        cfg = hybrid_config
+        if isinstance(cfg, (str, os.PathLike)):
+            cfg = hybrid_astar.load_hybrid_astar_config(cfg)
+        return [hybrid_astar.plan(c, cfg) for c in cases]
+    if method not in LEARNED_METHODS and policy_dir is None:
+        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if policy_dir is None:
+        raise ValueError(f"method {method!r} needs --policy DIR (a trained policy directory)")
+    if not os.path.isdir(policy_dir):
+        raise FileNotFoundError(f"policy directory {policy_dir!r} does not exist")
+    policy = _policies_module().load_policy(policy_dir)
+    if getattr(policy, "method", method) != method:
+        warnings.warn(f"{policy_dir} holds a {policy.method!r} policy, not {method!r}; drawing it as {policy.method!r}")
+        method = policy.method
+    params = make_params(policy.env_config)
+    runner = make_rollout(params, policy.act)
+    padded = _common_capacity(cases)
+    key = jax.random.key(key_seed)
+    jax.block_until_ready(runner(padded[0].strip(), key))  # compile once
+    out = []
+    for case, p in zip(cases, padded):
+        out.append(rollout(params, policy.act, p, key=key, method=method, runner=runner))
+    return out
+
+
+def _trajectories_from(path: str, cases: Sequence[Case]) -> tuple[list[Trajectory | None], str | None]:
+    """Trajectories for ``cases`` from a CSV/JSON file (one case) or a directory of ``NAME.csv``
+    / ``NAME.json`` (``python -m jaxpark.plan``'s output; its ``summary.json`` names the method)."""
+    if os.path.isdir(path):
+        method, times, files = None, {}, {}
+        summary = os.path.join(path, "summary.json")
+        if os.path.exists(summary):
+            try:
+                with open(summary, encoding="utf-8") as f:
+                    data = json.load(f)
+                method = data.get("method")
+                times = {k: float(v["time_s"]) for k, v in (data.get("cases") or {}).items()
+                         if isinstance(v, dict) and isinstance(v.get("time_s"), (int, float))}
+            except (OSError, json.JSONDecodeError, AttributeError, TypeError, ValueError):
+                method, times, files = None, {}, {}
+        out = []
+        for c in cases:
+            candidates = ([files[c.name]] if c.name in files else []) + [c.name + ".json", c.name + ".csv"]
+            found = [os.path.join(path, f) for f in candidates if os.path.exists(os.path.join(path, f))]
+            if not found:
+                warnings.warn(f"no trajectory for case {c.name!r} in {path} (looked for {c.name}.json / {c.name}.csv)")
+                out.append(None)
+                continue
+            traj = Trajectory.load(found[0])
+            if not traj.time_s and c.name in times:
+                traj.time_s = times[c.name]
+            if not traj.method and method:
+                traj.method = method
+            out.append(traj)
+        if all(t is None for t in out):
+            raise FileNotFoundError(f"{path} holds no trajectory for any of the cases {[c.name for c in cases]}")
+        return out, method
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"{path}: no such trajectory file")
+    if len(cases) != 1:
+        raise ValueError(f"--trajectory {path} is one trajectory but {len(cases)} cases are selected; "
+                         f"pick one with --case NAME (or give a directory of NAME.csv files)")
+    return [Trajectory.load(path)], None
+
+
+def _ensure_dir(path: str) -> None:
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+
+
+def _select(cases: list[Case], names: Sequence[str] | None, max_cases: int, path: str) -> list[Case]:
+    if names:
+        by_name = {c.name: c for c in cases}
+        missing = [n for n in names if n not in by_name]
+        if missing:
+            avail = ", ".join(c.name for c in cases[:40]) + (" ..." if len(cases) > 40 else "")
+            raise CaseError(f"{path}: no case named {', '.join(map(repr, missing))}; available: {avail}")
+        return [by_name[n] for n in names]
+    return cases[:max_cases]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m jaxpark.render", description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Examples:\n" + "\n".join(l for l in __doc__.splitlines() if l.strip().startswith("python -m jaxpark.render")))
+    parser.add_argument("--cases", help="a jaxpark-cases/1 JSON file")
+    parser.add_argument("--case", action="append", metavar="NAME",
+                        help="draw only this case (repeatable); default: the first --max-cases cases of the file")
+    parser.add_argument("--max-cases", type=int, default=6, help="at most this many cases when --case is omitted (default 6)")
+    parser.add_argument("--method", choices=METHODS, help="plan the trajectories with this method")
+    parser.add_argument("--policy", metavar="DIR", help="trained policy directory for a learned --method")
+    parser.add_argument("--hybrid-config", metavar="YAML", help="Hybrid A* config (default: the planner's defaults)")
+    parser.add_argument("--trajectory", metavar="CSV_OR_JSON_OR_DIR",
+                        help="a trajectory file for one case, or a directory of NAME.csv/NAME.json (jaxpark.plan --out)")
+    parser.add_argument("--metrics", nargs="+", metavar="JSONL", help="plot learning curves of these metrics.jsonl files")
+    parser.add_argument("--labels", nargs="+", help="run labels for --metrics (default: the run directories' names)")
+    parser.add_argument("--out", required=True, help="output .png (or .pdf/.svg) picture, or .gif animation")
+    parser.add_argument("--ncols", type=int, help="grid columns (default: up to 3)")
+    parser.add_argument("--dpi", type=int, help="resolution (default 130 for pictures, 80 for GIFs)")
+    parser.add_argument("--fps", type=float, help="GIF frames per second (default: about real time, at most 20)")
+    args = parser.parse_args(argv)
+
+    ext = os.path.splitext(args.out)[1].lower()
+    if ext not in (".png", ".gif", ".pdf", ".svg", ".jpg", ".jpeg"):
+        parser.error(f"--out must end in .png, .gif, .pdf or .svg, got {args.out!r}")
+    try:
+        if args.metrics:
+            if ext == ".gif":
+                parser.error("--metrics draws a static picture: use --out FILE.png")
+            if args.labels and len(args.labels) != len(args.metrics):
+                parser.error(f"{len(args.metrics)} --metrics files but {len(args.labels)} --labels")
+            out = plot_learning_curves(args.metrics, args.out, labels=args.labels)
+            print(f"wrote {out}")
+            return 0
+        if not args.cases:
+            parser.error("give --cases FILE (or --metrics JSONL ...)")
+        if args.method and args.trajectory:
+            parser.error("give either --method (plan here) or --trajectory (draw a saved one), not both")
+        if args.policy and not args.method:
+            parser.error("--policy needs --method sac|dqn|ddqn")
+        if args.method in LEARNED_METHODS and not args.policy:
+            parser.error(f"--method {args.method} needs --policy DIR (e.g. policies/{args.method}_perpendicular)")
+        if args.max_cases < 1:
+            parser.error("--max-cases must be at least 1")
+        all_cases = load_cases(args.cases)
+        cases = _select(all_cases, args.case, args.max_cases, args.cases)
+        if not args.case and len(all_cases) > len(cases):
+            print(f"drawing the first {len(cases)} of {len(all_cases)} cases (--max-cases, --case NAME)", file=sys.stderr)
+        method = args.method
+        trajectories: list[Trajectory | None] = [None] * len(cases)
+        if args.method:
+            t0 = time.perf_counter()
+            trajectories = plan_cases(cases, args.method, args.policy, args.hybrid_config)
+            print(f"planned {len(cases)} case(s) with {args.method} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+        elif args.trajectory:
+            trajectories, method = _trajectories_from(args.trajectory, cases)
+        if ext == ".gif":
+            if len(cases) > 1:
+                print(f"a GIF animates one episode: {cases[0].name} (choose with --case NAME)", file=sys.stderr)
+            out = animate(cases[0], trajectories[0], args.out, fps=args.fps, dpi=args.dpi or 80, method=method)
+        else:
+            checks = [check_trajectory(c, t) if t is not None else None for c, t in zip(cases, trajectories)]
+            out = render_cases(cases, trajectories, args.out, methods=[method] * len(cases), checks=checks,
+                               ncols=args.ncols, dpi=args.dpi or 130)
+            for c, t, k in zip(cases, trajectories, checks):
+                if t is not None:
+                    length, shifts = path_stats(t)
+                    print(f"{c.name:>14}  strict={int(k.strict)} loose={int(k.loose)} collision={int(not k.collision_free)} "
+                          f"plan={t.time_s:.3f}s drive={t.t[-1]:.1f}s length={length:.1f}m shifts={shifts}")
+        print(f"wrote {out}")
+        return 0
+    except (CaseError, FileNotFoundError, ValueError, ImportError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
