@@ -368,7 +368,7 @@ class Env:
 _reset_jit = jax.jit(reset)
 _step_jit = jax.jit(step)
 _reset_to_jit = jax.jit(reset_to)
-_sample_lot_jit = jax.jit(sample_lot)
+_sample_lot_jit = jax.jit(sample_lot, static_argnums=2)
 
 
 def make(scenario: str = "perpendicular", config: EnvConfig | None = None, **overrides) -> Env:

@@ -107,11 +107,13 @@ def _curb_row(d: _Draws, car: Car, lot):
     gap = d.uniform(1.35, 1.6) * jnp.maximum(car.length, SPOT_LENGTH / 1.35)
     length, width = d.car_sizes(6)
     gaps = d.uniform(0.7, 1.5, (6,))
-    ahead = _chain_offsets(0.5 * gap, length[:3], gaps[:3])
-    behind = _chain_offsets(0.5 * gap, length[3:], gaps[3:])
+    yaw = d.flip((6,)) + jnp.deg2rad(d.uniform(-2.0, 2.0, (6,)))
+    # Chain the cars by their extent along the curb, so a slight turn never eats into the gap.
+    extent = length * jnp.abs(jnp.cos(yaw)) + width * jnp.abs(jnp.sin(yaw))
+    ahead = _chain_offsets(0.5 * gap, extent[:3], gaps[:3])
+    behind = _chain_offsets(0.5 * gap, extent[3:], gaps[3:])
     x = spot_x + jnp.concatenate([ahead, -behind])
     y = WALL_MARGIN + 0.5 * width + d.uniform(0.0, 0.15, (6,))
-    yaw = d.flip((6,)) + jnp.deg2rad(d.uniform(-2.0, 2.0, (6,)))
     present = d.bernoulli(jnp.array([0.9, 0.7, 0.7, 0.9, 0.7, 0.7]), (6,))
     return spot, geometry.make_box(x, y, yaw, length, width), present
 

@@ -1,0 +1,64 @@
+"""Helpers that build case files (DESIGN §5) for the tests."""
+
+import copy
+import json
+import math
+
+import numpy as np
+
+import jaxpark
+
+FORMAT = "jaxpark-cases/1"
+
+BASE_CASE = {
+    "name": "perp-001", "scenario": "perpendicular",
+    "lot": {"width": 20.0, "height": 20.0},
+    "vehicle": {"length": 3.57, "width": 1.63, "wheelbase": 2.30, "rear_overhang": 0.55, "max_steer": 0.5236},
+    "start": {"x": 4.0, "y": 8.0, "yaw": 0.0},
+    "spot": {"x": 10.0, "y": 2.5, "yaw": 1.5708, "length": 4.0, "width": 2.0},
+    "obstacles": [{"x": 7.5, "y": 2.5, "yaw": 1.5708, "length": 3.6, "width": 1.7}],
+    "moving": [{"x": 12.0, "y": 12.0, "yaw": 0.0, "length": 0.5, "width": 0.5, "vx": 0.8, "vy": 0.0}],
+}
+
+
+def case_dict(**overrides):
+    d = copy.deepcopy(BASE_CASE)
+    for k, v in overrides.items():
+        if v is None:
+            d.pop(k, None)
+        else:
+            d[k] = v
+    return d
+
+
+def write(path, cases, fmt=FORMAT, raw=None):
+    with open(path, "w", encoding="utf-8") as f:
+        if raw is not None:
+            f.write(raw)
+        else:
+            json.dump({"format": fmt, "cases": cases}, f)
+    return path
+
+
+def load_one(tmp_path, case, name="cases.json"):
+    return jaxpark.load_cases(write(tmp_path / name, [case]))[0]
+
+
+def parked_start(spot, car=(3.57, 0.55)):
+    """Rear-axle start pose that puts the default car's footprint centred in ``spot``, aligned."""
+    length, rear = car
+    off = 0.5 * length - rear
+    return {"x": spot["x"] - off * math.cos(spot["yaw"]), "y": spot["y"] - off * math.sin(spot["yaw"]),
+            "yaw": spot["yaw"]}
+
+
+def crowded_case(name="crowded"):
+    """A case with 32 static and 8 moving boxes, start and spot free."""
+    obstacles = []
+    for i in range(32):
+        row, col = divmod(i, 8)
+        obstacles.append({"x": 1.5 + 2.4 * col, "y": 12.0 + 2.0 * row, "yaw": 0.1 * i, "length": 0.6, "width": 0.4})
+    moving = [{"x": 1.0 + 2.2 * i, "y": 9.8, "yaw": 0.0, "length": 0.4, "width": 0.4, "vx": 0.5 * (-1) ** i,
+               "vy": 0.3} for i in range(8)]
+    return case_dict(name=name, obstacles=obstacles, moving=moving,
+                     start={"x": 3.0, "y": 6.5, "yaw": 0.0})

@@ -1,0 +1,134 @@
+"""Configs: YAML files plus --set overrides into nested dataclasses, with clear errors."""
+
+import dataclasses
+
+import pytest
+
+from jaxpark.config import ConfigError, apply_overrides, from_dict, load_config, to_dict
+from jaxpark.env import EnvConfig, RewardConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class Inner:
+    lr: float = 3e-4
+    layers: tuple[int, ...] = (256, 256)
+    name: str = "sac"
+
+
+@dataclasses.dataclass(frozen=True)
+class Outer:
+    seed: int = 0
+    use_gpu: bool = False
+    tag: str | None = None
+    env: EnvConfig = EnvConfig()
+    agent: Inner = Inner()
+
+
+def _yaml(tmp_path, text, name="c.yaml"):
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def test_defaults_without_file():
+    cfg = load_config(Outer)
+    assert cfg == Outer()
+
+
+def test_yaml_file_and_nested_values(tmp_path):
+    p = _yaml(tmp_path, """
+seed: 3
+tag: run-1
+env:
+  scenario: parallel
+  lidar_noise: 0.0
+  max_steps: 500
+  reward:
+    success: 5
+agent:
+  layers: [64, 64, 64]
+""")
+    cfg = load_config(Outer, p)
+    assert cfg.seed == 3 and cfg.tag == "run-1"
+    assert cfg.env.scenario == "parallel" and cfg.env.lidar_noise == 0.0 and cfg.env.max_steps == 500
+    assert isinstance(cfg.env.reward, RewardConfig) and cfg.env.reward.success == 5.0
+    assert isinstance(cfg.env.reward.success, float)
+    assert cfg.env.reward.collision == RewardConfig().collision      # untouched defaults stay
+    assert cfg.agent.layers == (64, 64, 64)
+    assert to_dict(cfg)["env"]["reward"]["success"] == 5.0
+
+
+def test_set_overrides(tmp_path):
+    p = _yaml(tmp_path, "seed: 1\nenv:\n  n_rays: 32\n")
+    cfg = load_config(Outer, p, ["seed=7", "env.reward.time=0.5", "env.scenario=mixed", "use_gpu=true",
+                                 "agent.lr=0.001", "tag=null", "env.max_steps=200.0"])
+    assert cfg.seed == 7 and cfg.env.n_rays == 32               # the file's value survives other overrides
+    assert cfg.env.reward.time == 0.5 and cfg.env.scenario == "mixed" and cfg.use_gpu is True
+    assert cfg.agent.lr == 0.001 and cfg.tag is None and cfg.env.max_steps == 200
+    # later overrides win
+    cfg = apply_overrides(cfg, ["seed=8", "seed=9"])
+    assert cfg.seed == 9
+
+
+def test_set_override_scientific_notation():
+    """`--set agent.lr=3e-4` is how learning rates are written; it must give the float 3e-4."""
+    cfg = load_config(Outer, None, ["agent.lr=3e-4", "env.lidar_noise=1e-2"])
+    assert cfg.agent.lr == pytest.approx(3e-4)
+    assert cfg.env.lidar_noise == pytest.approx(1e-2)
+
+
+def test_yaml_scientific_notation(tmp_path):
+    p = _yaml(tmp_path, "agent:\n  lr: 3e-4\n")
+    assert load_config(Outer, p).agent.lr == pytest.approx(3e-4)
+
+
+@pytest.mark.parametrize("override,key", [
+    ("seed=abc", "seed"), ("seed=1.5", "seed"), ("use_gpu=3", "use_gpu"), ("env.lidar_noise=loud", "lidar_noise"),
+    ("env.reward.success=[1, 2]", "success"), ("agent.layers=5", "layers"), ("env.scenario=3", "scenario"),
+    ("seed=true", "seed"), ("env.max_steps=1e3x", "max_steps"),
+])
+def test_override_type_errors_name_the_key(override, key):
+    with pytest.raises(ConfigError) as e:
+        load_config(Outer, None, [override])
+    assert key in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("override,key", [("sede=1", "sede"), ("env.lidar_nosie=0", "lidar_nosie"),
+                                          ("env.reward.sucess=1", "sucess"), ("agent.lr.x=1", "lr")])
+def test_unknown_override_key_names_the_key(override, key):
+    with pytest.raises(ConfigError) as e:
+        load_config(Outer, None, [override])
+    assert key in str(e.value), str(e.value)
+
+
+def test_override_without_equals():
+    with pytest.raises(ConfigError, match="seed"):
+        apply_overrides(Outer(), ["seed"])
+
+
+def test_file_errors_name_the_file_and_key(tmp_path):
+    p = _yaml(tmp_path, "env:\n  reward:\n    sucess: 1\n", name="typo.yaml")
+    with pytest.raises(ConfigError) as e:
+        load_config(Outer, p)
+    assert "typo.yaml" in str(e.value) and "sucess" in str(e.value)
+    p = _yaml(tmp_path, "seed: [1, 2]\n", name="type.yaml")
+    with pytest.raises(ConfigError) as e:
+        load_config(Outer, p)
+    assert "type.yaml" in str(e.value) and "seed" in str(e.value)
+    p = _yaml(tmp_path, "env: 3\n", name="section.yaml")
+    with pytest.raises(ConfigError, match="env"):
+        load_config(Outer, p)
+    p = _yaml(tmp_path, "seed: [1\n", name="broken.yaml")
+    with pytest.raises(ConfigError, match="broken.yaml"):
+        load_config(Outer, p)
+    p = _yaml(tmp_path, "- 1\n- 2\n", name="list.yaml")
+    with pytest.raises(ConfigError, match="list.yaml"):
+        load_config(Outer, p)
+    with pytest.raises(ConfigError, match="missing.yaml"):
+        load_config(Outer, tmp_path / "missing.yaml")
+    assert load_config(Outer, _yaml(tmp_path, "", name="empty.yaml")) == Outer()
+
+
+def test_from_dict_refuses_unknown_keys():
+    with pytest.raises(ConfigError, match="bogus"):
+        from_dict(RewardConfig, {"bogus": 1.0})
