@@ -1,0 +1,124 @@
+"""Learning agents: networks, the replay buffer, SAC (and, later, DQN) and their shared trainer.
+
+- :class:`TrainConfig` is what ``configs/*.yaml`` hold (``jaxpark.config.load_config(TrainConfig, path)``):
+  the algorithm keys plus a nested ``env: jaxpark.env.EnvConfig`` and ``curriculum: CurriculumConfig``.
+- An *algorithm* (:class:`jaxpark.agents.sac.Algorithm`) is a bundle of pure functions (init,
+  explore, update, act, export); :func:`get_algorithm` looks one up by ``config.algo``.
+  The trainer (:func:`jaxpark.agents.sac.make_trainer`), the buffer, checkpoints and the CLI are
+  shared: a new algorithm only registers itself with :func:`register_algorithm`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from typing import Callable
+
+from jaxpark.env import EnvConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class CurriculumConfig:
+    """Reverse curriculum of start poses (see :func:`jaxpark.agents.sac.walk_start`).
+
+    With probability ``p_generator`` (interpolated from ``p_generator_min`` at level 0 to
+    ``p_generator_max`` at level 1) an episode starts at the scenario generator's start; otherwise
+    at the end of a random collision-free drive *out of* the parked pose of ``walk_min`` +
+    U(0, 1) * level * (``walk_max`` - ``walk_min``) metres. The level rises by ``level_step`` per
+    collection step while the success EMA of such episodes is above ``up_threshold`` and falls
+    below ``down_threshold``.
+    """
+
+    enabled: bool = True
+    walk_min: float = 0.5
+    walk_max: float = 14.0
+    level_init: float = 0.0
+    level_step: float = 0.0005
+    up_threshold: float = 0.6
+    down_threshold: float = 0.3
+    ema: float = 0.02
+    p_generator_min: float = 0.1
+    p_generator_max: float = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class DQNConfig:
+    """DQN / Double DQN keys (``config.dqn``; used only when ``algo`` is "dqn" or "ddqn").
+
+    The action set is the grid ``steer_bins x throttle_bins`` (index ``i`` -> steer
+    ``steer_bins[i // len(throttle_bins)]``, throttle ``throttle_bins[i % len(throttle_bins)]``).
+    epsilon falls from ``eps_start`` to ``eps_end`` over ``eps_decay_steps`` env steps after
+    ``learning_starts`` ("linear", or "exponential": ``eps_end + (eps_start - eps_end) * 0.01 ** frac``).
+    The target net is copied every ``target_period`` gradient steps ("hard") or Polyak-averaged
+    with ``TrainConfig.tau`` ("polyak"). See :mod:`jaxpark.agents.dqn`.
+    """
+
+    double: bool = False                # Double DQN target (online argmax, target evaluation)
+    steer_bins: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
+    throttle_bins: tuple[float, ...] = (-1.0, 0.0, 1.0)
+    lr: float = 3e-4
+    eps_start: float = 1.0
+    eps_end: float = 0.05
+    eps_decay_steps: int = 200_000
+    eps_schedule: str = "linear"        # "linear" | "exponential"
+    target_update: str = "hard"         # "hard" | "polyak"
+    target_period: int = 1_000          # gradient steps between hard target copies
+    loss: str = "huber"                 # "huber" | "mse"
+    huber_delta: float = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """A training run: algorithm, budget, logging and the environment."""
+
+    algo: str = "sac"
+    seed: int = 0
+    total_steps: int = 1_000_000        # env steps, all lots together
+    num_envs: int = 64                  # lots collected from in parallel
+    hidden: tuple[int, ...] = (256, 256, 256)
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    alpha_lr: float = 3e-4
+    init_alpha: float = 0.1
+    target_entropy: float | None = None  # None: -|A|
+    gamma: float = 0.99
+    tau: float = 0.05
+    batch_size: int = 128
+    buffer_size: int = 200_000
+    obs_dtype: str = "float16"          # storage dtype of observations in the buffer
+    learning_starts: int = 10_000       # env steps of uniform random actions before learning
+    updates_per_step: int = 8           # gradient steps per collection step (of num_envs env steps)
+    grad_clip: float = 10.0
+    log_every: int = 16_384             # env steps per jitted chunk (progress bar granularity)
+    eval_every: int = 65_536
+    eval_episodes: int = 64
+    checkpoint_every: int = 131_072
+    keep_checkpoints: int = 2
+    time_limit_s: float = 0.0           # stop (saving and exporting) after this much wall time; 0: none
+    env: EnvConfig = EnvConfig()
+    curriculum: CurriculumConfig = CurriculumConfig()
+    dqn: DQNConfig = DQNConfig()       # only read by algo dqn / ddqn
+
+
+_REGISTRY: dict[str, str | Callable] = {"sac": "jaxpark.agents.sac:SAC", "dqn": "jaxpark.agents.dqn:DQN",
+                                       "ddqn": "jaxpark.agents.dqn:DDQN"}
+
+
+def register_algorithm(name: str, target) -> None:
+    """Registers an algorithm object (or ``"module:attr"`` path) under ``name`` (``config.algo``)."""
+    _REGISTRY[name] = target
+
+
+def get_algorithm(name: str):
+    """The :class:`~jaxpark.agents.sac.Algorithm` registered as ``name``."""
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown algo {name!r}; registered: {sorted(_REGISTRY)}")
+    target = _REGISTRY[name]
+    if isinstance(target, str):
+        module, attr = target.split(":")
+        target = getattr(importlib.import_module(module), attr)
+        _REGISTRY[name] = target
+    return target
+
+
+__all__ = ["TrainConfig", "CurriculumConfig", "DQNConfig", "register_algorithm", "get_algorithm"]

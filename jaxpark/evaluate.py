@@ -1,0 +1,122 @@
+"""Evaluate a policy: ``python -m jaxpark.evaluate --policy DIR (--cases FILE | --scenario NAME --episodes N) [--json OUT] [--seed S]``.
+
+Rolls the deterministic policy out on every case at once (``jaxpark.make_rollout`` vmapped over
+the stacked cases). With ``--cases`` each trajectory is verified by ``jaxpark.check_trajectory``
+(drivable, collision-free with sub-step interpolation, strictly parked), and that check decides
+``strict``; with ``--scenario`` the simulator's own success flags are used (add ``--check`` to
+verify those trajectories too). The JSON (DESIGN.md §7) holds ``n, strict_success,
+loose_success, collision_rate, timeout_rate, mean_steps, per_case[{name, strict, loose,
+collision, steps}]`` plus timing (``compile_s``, ``plan_ms_per_case``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="python -m jaxpark.evaluate", description="Evaluate a trained parking policy.")
+    p.add_argument("--policy", required=True, help="policy directory (OUT/policy of jaxpark.train, or policies/sac_X)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--cases", help="a jaxpark-cases/1 JSON file")
+    src.add_argument("--scenario", choices=["perpendicular", "parallel", "mixed"], help="fresh random lots of this scenario")
+    p.add_argument("--episodes", type=int, default=100, help="number of random lots with --scenario (default 100)")
+    p.add_argument("--seed", type=int, default=12345, help="seed of the random lots and of the sensor noise")
+    p.add_argument("--check", action="store_true", help="verify the trajectories with check_trajectory with --scenario too")
+    p.add_argument("--batch", type=int, default=256, help="cases rolled out per vmapped call")
+    p.add_argument("--json", default=None, help="write the results here")
+    return p
+
+
+def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256) -> dict:
+    """Results dict (DESIGN.md §7) of ``policy`` (a LoadedPolicy) on a list of cases."""
+    import jax
+    import numpy as np
+
+    from jaxpark.cases import stack_cases
+    from jaxpark.trajectory import check_trajectory, make_rollout, trajectory_from_rollout
+
+    params = policy.env_params()
+    runner = jax.jit(jax.vmap(make_rollout(params, policy.act)))
+    keys = jax.random.split(jax.random.PRNGKey(seed), len(cases))
+    per_case, compile_s, run_s = [], 0.0, 0.0
+    ec = policy.env_config
+    size = min(batch, len(cases))
+    for lo in range(0, len(cases), size):
+        chunk = cases[lo:lo + size]
+        pad = size - len(chunk)          # the last chunk is padded (results dropped) so one shape compiles
+        stacked = stack_cases(chunk + [chunk[-1]] * pad)
+        chunk_keys = keys[jax.numpy.asarray(list(range(lo, lo + len(chunk))) + [lo] * pad)]
+        t = time.perf_counter()
+        rows = jax.block_until_ready(runner(stacked, chunk_keys))
+        if lo == 0:
+            compile_s = time.perf_counter() - t
+            t = time.perf_counter()
+            rows = jax.block_until_ready(runner(stacked, chunk_keys))
+            compile_s -= time.perf_counter() - t
+        run_s += time.perf_counter() - t
+        rows = jax.device_get(rows)
+        for i, case in enumerate(chunk):
+            one = {k: v[i] for k, v in rows.items()}
+            entry = {"name": case.name or f"case-{lo + i:03d}", "strict": bool(one["success"]), "loose": bool(one["loose_success"]),
+                     "collision": bool(one["collision"]), "steps": int(one["steps"])}
+            if check:
+                traj = trajectory_from_rollout(one, ec.dt, policy.method)
+                res = check_trajectory(case, traj, max_speed=ec.max_speed, strict_yaw_deg=ec.strict_yaw_deg,
+                                       strict_speed=ec.strict_speed, loose_distance=ec.loose_distance,
+                                       loose_yaw_deg=ec.loose_yaw_deg)
+                entry.update(strict=bool(res.ok), loose=bool(res.loose), collision=not res.collision_free or entry["collision"],
+                             sim_strict=bool(one["success"]), length_m=round(res.length_m, 3), gear_shifts=res.gear_shifts)
+            per_case.append(entry)
+    n = len(per_case)
+    mean = lambda key: float(np.mean([c[key] for c in per_case])) if n else 0.0
+    timeout = float(np.mean([not c["strict"] and not c["collision"] and c["steps"] >= int(ec.max_steps) for c in per_case])) if n else 0.0
+    return {"n": n, "strict_success": mean("strict"), "loose_success": mean("loose"), "collision_rate": mean("collision"),
+            "timeout_rate": timeout, "mean_steps": mean("steps"), "method": policy.method, "policy": policy.path,
+            "checked": bool(check), "compile_s": round(max(compile_s, 0.0), 3),
+            "plan_ms_per_case": round(1000 * run_s / max(n, 1), 3), "per_case": per_case}
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    from jaxpark.cases import CaseError, load_cases
+    from jaxpark.policies import load_policy
+    from jaxpark.scenarios import sample_cases
+
+    try:
+        policy = load_policy(args.policy)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if args.cases:
+        try:
+            cases = load_cases(args.cases)
+        except (CaseError, OSError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        check = True
+    else:
+        if args.episodes < 1:
+            print("error: --episodes must be >= 1", file=sys.stderr)
+            return 2
+        params = policy.env_params()
+        cases = sample_cases(args.scenario, args.episodes, seed=args.seed, car=params.car,
+                             lot=(policy.env_config.lot_width, policy.env_config.lot_height))
+        check = args.check
+    if not cases:
+        print("error: no cases", file=sys.stderr)
+        return 2
+    result = evaluate(policy, cases, seed=args.seed, check=check, batch=args.batch)
+    result["source"] = args.cases or f"{args.scenario} x {args.episodes} (seed {args.seed})"
+    print(json.dumps({k: v for k, v in result.items() if k != "per_case"}))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,92 @@
+"""The training and evaluation command lines: --help, config errors, a tiny run with metrics,
+checkpoints, resume and an exported policy, and the evaluate JSON (DESIGN.md §7)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+import yaml
+
+jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", "build", "jax_cache"))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+TINY = {"hidden": [16, 16], "num_envs": 4, "batch_size": 16, "buffer_size": 256, "learning_starts": 32,
+        "updates_per_step": 1, "log_every": 64, "eval_every": 64, "eval_episodes": 4, "checkpoint_every": 64,
+        "total_steps": 128, "env": {"scenario": "perpendicular", "n_rays": 8, "grid_size": 1, "max_steps": 20},
+        "curriculum": {"walk_min": 1.0, "walk_max": 3.0}}
+
+
+def test_help():
+    for mod, flag in (("jaxpark.train", "--resume"), ("jaxpark.evaluate", "--json")):
+        out = subprocess.run([sys.executable, "-m", mod, "--help"], capture_output=True, text=True, timeout=600)
+        assert out.returncode == 0 and "usage" in out.stdout.lower() and flag in out.stdout
+
+
+def test_bad_set_key(tmp_path, capsys):
+    from jaxpark import train
+    assert train.main(["--set", "no_such_key=1", "--out", str(tmp_path)]) == 2
+    assert "no_such_key" in capsys.readouterr().err
+    assert train.main(["--set", "env.n_rays=many", "--out", str(tmp_path)]) == 2
+
+
+def test_not_a_policy(tmp_path):
+    from jaxpark.policies import load_policy
+    with pytest.raises(ValueError, match="not a jaxpark policy"):
+        load_policy(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    from jaxpark import train
+    d = tmp_path_factory.mktemp("run")
+    cfg = d / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump(TINY))
+    assert train.main(["--config", str(cfg), "--out", str(d / "out"), "--no-progress"]) == 0
+    return d
+
+
+def test_train_outputs_and_resume(run_dir, capsys):
+    from jaxpark import train
+    from jaxpark.policies import load_policy
+    out = run_dir / "out"
+    rows = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows] == [64, 128]
+    for key in ("step", "wall_s", "strict_success", "loose_success", "collision_rate", "return", "alpha", "losses"):
+        assert key in rows[0]
+    assert (out / "learning_curve.png").stat().st_size > 1000
+    assert (out / "checkpoints" / "128").is_dir()
+    pol = load_policy(out / "policy")
+    assert pol.method == "sac" and pol.env_config.n_rays == 8
+    obs = np.zeros((3, pol.obs_dim), np.float32)
+    a = jax.jit(pol.act)(obs)
+    assert a.shape == (3, 2) and np.all(np.abs(np.asarray(a)) <= 1)
+    np.testing.assert_array_equal(a, pol.act(obs))           # deterministic
+    capsys.readouterr()
+    assert train.main(["--config", str(run_dir / "tiny.yaml"), "--out", str(out), "--resume", "--no-progress",
+                       "--set", "total_steps=192"]) == 0
+    assert "resumed" in capsys.readouterr().out
+    rows = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows] == [64, 128, 192]
+
+
+def test_evaluate_json(run_dir, tmp_path):
+    import jaxpark
+    from jaxpark import evaluate
+    policy = str(run_dir / "out" / "policy")
+    js = tmp_path / "eval.json"
+    assert evaluate.main(["--policy", policy, "--scenario", "perpendicular", "--episodes", "3", "--json", str(js)]) == 0
+    res = json.loads(js.read_text())
+    for key in ("n", "strict_success", "loose_success", "collision_rate", "timeout_rate", "mean_steps", "per_case"):
+        assert key in res
+    assert res["n"] == 3 and set(res["per_case"][0]) >= {"name", "strict", "loose", "collision", "steps"}
+    cases = tmp_path / "cases.json"
+    jaxpark.save_cases(cases, jaxpark.sample_cases("perpendicular", 2, seed=5))
+    assert evaluate.main(["--policy", policy, "--cases", str(cases), "--json", str(js)]) == 0
+    res = json.loads(js.read_text())
+    assert res["n"] == 2 and res["checked"] and res["per_case"][0]["name"] == "perp-000"
+    assert 0.0 <= res["timeout_rate"] <= 1.0
+    assert evaluate.main(["--policy", str(tmp_path), "--scenario", "parallel"]) == 2
