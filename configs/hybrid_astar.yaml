@@ -1,0 +1,54 @@
+# Hybrid A* with Reeds-Shepp shots (jaxpark.planners.hybrid_astar.HybridAStarConfig).
+# Load with jaxpark.planners.hybrid_astar.load_hybrid_astar_config("configs/hybrid_astar.yaml"),
+# or `python -m jaxpark.plan --method hybrid_astar --config configs/hybrid_astar.yaml --set key=value`.
+# Lengths in metres, times in seconds. These values equal the dataclass defaults.
+
+# --- Search grid: each cell (x, y, yaw) keeps the first, cheapest continuous pose reaching it.
+xy_resolution: 0.5        # m, cell size in x and y
+yaw_bins: 72              # heading cells over 360 degrees (72: 5 degrees)
+
+# --- Motion primitives: constant-curvature arcs, forwards and in reverse.
+steer_samples: 5          # steering angles per direction, evenly from full left to full right lock
+step_length: 0.0          # m, arc length of a primitive; 0 = one grid cell diagonal
+min_step_length: 0.2      # m, a primitive that collides further on is cut back to its last free
+                          #    sample if at least this long (creeping out of tight spots; 0 = off)
+
+# --- Costs, in metres of driving (g = sum of these along the path).
+reverse_cost: 1.5         # multiplies the length driven in reverse
+gear_switch_cost: 2.0     # added at each change between forward and reverse
+steer_cost: 0.1           # added per metre driven at full lock (scaled by |steer| / max_steer)
+steer_change_cost: 0.2    # added per full-lock change of steering between consecutive primitives
+heuristic_weight: 1.5     # f = g + weight * h; 1 = classical A*, larger = greedier and faster
+
+# --- Heuristic h = max(obstacle-free Reeds-Shepp length, 2-D grid Dijkstra through the obstacles).
+grid_resolution: 0.5      # m, cell size of the 2-D Dijkstra for the footprint centre
+rs_table_resolution: 0.25 # m, x/y step of the Reeds-Shepp length table (built once per process)
+rs_table_extent: 10.0     # m, the table covers |x|, |y| <= extent around the target; Euclid beyond
+
+# --- Collisions: exact oriented-box separating-axis tests (same math as jaxpark.geometry).
+margin: 0.05              # m, footprint inflation on every side
+collision_step: 0.05      # m, most arc length between checked poses; the sweep between two
+                          #    checked poses stays inside the inflated footprints when
+                          #    margin >= collision_step / 2 * (1 + max_curvature * corner radius)
+
+# --- Analytic Reeds-Shepp shots to the goal (and, with two trees, to the other tree's nodes).
+shot_every: 5             # try a shot at most every N expansions ...
+shot_distance: 15.0       # m, ... from nodes whose Reeds-Shepp heuristic is below this
+shot_near: 2.0            # m, a node at heuristic h shoots every max(1, h / shot_near) expansions
+shot_candidates: 6        # Reeds-Shepp words per shot checked for collisions, shortest first
+shot_targets: 2           # with two trees: nodes of the other tree a shot aims at (best first)
+direction: both           # forward (start -> goal), backward (goal -> start: unparking) or both
+                          #    (two trees, interleaved, joined by shots)
+refine_levels: 2          # a tree whose open list runs dry (cells too coarse for a tight spot)
+                          #    restarts on a grid twice as fine, at most this many times
+
+# --- Limits of one search.
+time_limit_s: 1.0         # s, budget of one search; the best partial path is returned when it runs out
+time_limit_clock: cpu     # cpu: this process's CPU time (the same budget on a busy shared machine);
+                          #    wall: elapsed real time
+max_expansions: 20000     # node expansions over both trees
+
+# --- Speed profile of the returned trajectory (DESIGN.md section 2).
+dt: 0.1                   # s, sample period
+max_speed: 2.5            # m/s
+max_accel: 2.0            # m/s^2; each gear run starts and ends at rest

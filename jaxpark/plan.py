@@ -1,0 +1,222 @@
+"""Plan every case of a case file with one method and save the trajectories.
+
+    python -m jaxpark.plan --method hybrid_astar --cases cases.json --out out/ha
+    python -m jaxpark.plan --method hybrid_astar --cases cases.json --out out/ha --set margin=0.1
+    python -m jaxpark.plan --method sac --policy policies/sac_perpendicular --cases cases.json --out out/sac
+
+Writes ``OUT/NAME.csv`` (columns ``t,x,y,yaw,v,steer``, DESIGN.md section 6) for each case and
+``OUT/summary.json``::
+
+    {"method", "compile_s", "cases": {NAME: {"strict", "loose", "collision", "time_s",
+                                             "length_m", "gear_shifts", ...}}, ...}
+
+``strict`` / ``loose`` / ``collision`` are what :func:`jaxpark.check_trajectory` finds on the
+case (not the planner's own opinion, which is ``planner_success``). ``time_s`` is the planning
+wall time of the case. ``compile_s`` is the one-time cost before the first case: the jit
+compilation of the rollout for learned policies, the Reeds-Shepp heuristic table for Hybrid A*.
+
+Methods:
+- ``hybrid_astar``: :func:`jaxpark.planners.hybrid_astar.plan`; ``--config`` is a Hybrid A*
+  YAML (default: ``configs/hybrid_astar.yaml`` when present, else the built-in defaults) and
+  ``--set key=value`` overrides its keys.
+- ``sac``, ``dqn``, ``ddqn``: the policy in ``--policy DIR`` (``jaxpark.policies.load_policy``)
+  rolled out by the simulator (``jaxpark.make_rollout``), compiled once for the whole file;
+  ``--set key=value`` overrides fields of the policy's ``EnvConfig`` (e.g. ``max_steps=500``).
+
+Exit status: 0 on success (whatever the planning results), 2 on a usage error, a bad case file
+(the message names the file, case and field), a bad config or an unloadable policy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import re
+import sys
+import time
+
+METHODS = ("sac", "dqn", "ddqn", "hybrid_astar")
+LEARNED = ("sac", "dqn", "ddqn")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m jaxpark.plan", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--method", required=True, choices=METHODS, help="planner to run")
+    p.add_argument("--policy", metavar="DIR", help="policy directory (required for sac, dqn, ddqn)")
+    p.add_argument("--cases", required=True, metavar="FILE", help="jaxpark-cases/1 JSON file")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    p.add_argument("--config", metavar="YAML", help="Hybrid A* config (hybrid_astar only)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="config override (repeatable): Hybrid A* keys, or EnvConfig keys for learned methods")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulator's sensor noise (learned methods)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def _fail(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def safe_name(name: str) -> str:
+    """A file name for a case name (path separators and odd characters become ``_``)."""
+    cleaned = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._")
+    return cleaned or "case"
+
+
+def case_record(case, traj) -> dict:
+    """The summary entry of one planned case: what check_trajectory says, plus planner info."""
+    from jaxpark.trajectory import check_trajectory
+
+    check = check_trajectory(case, traj)
+    info = {k: v for k, v in traj.info.items()}
+    return {
+        "strict": bool(check.strict), "loose": bool(check.loose), "collision": not check.collision_free,
+        "ok": bool(check.ok), "drivable": bool(check.drivable), "planner_success": bool(traj.success),
+        "time_s": float(traj.time_s), "length_m": float(check.length_m), "gear_shifts": int(check.gear_shifts),
+        "max_curvature": float(check.max_curvature), "curvature_limit": float(check.curvature_limit),
+        "final_position_error_m": float(check.final_position_error),
+        "final_yaw_error_rad": float(check.final_yaw_error), "samples": len(traj),
+        "drive_s": float(traj.t[-1]) if len(traj) else 0.0, "problems": list(check.problems), "info": info,
+    }
+
+
+def _hybrid_planner(args):
+    """``(plan(case) -> Trajectory, config, config dict)`` for Hybrid A*."""
+    from jaxpark.config import to_dict
+    from jaxpark.planners import hybrid_astar
+
+    path = args.config
+    if path is None and os.path.exists(hybrid_astar.DEFAULT_CONFIG_PATH):
+        path = hybrid_astar.DEFAULT_CONFIG_PATH
+    cfg = hybrid_astar.load_hybrid_astar_config(path, args.overrides)
+    return (lambda case: hybrid_astar.plan(case, cfg)), cfg, to_dict(cfg)
+
+
+def _learned_planner(args, cases):
+    """``(plan(case) -> Trajectory, compile_s, config dict)`` for a learned policy."""
+    import jax
+
+    from jaxpark.config import apply_overrides, to_dict
+    from jaxpark.env import make_params
+    from jaxpark.trajectory import make_rollout, trajectory_from_rollout
+
+    try:
+        from jaxpark import policies
+    except ImportError as e:
+        raise RuntimeError(f"--method {args.method} needs jaxpark.policies (load_policy), which is not "
+                           f"importable here: {e}") from None
+    try:
+        policy = policies.load_policy(args.policy)
+    except (ValueError, OSError) as e:
+        raise RuntimeError(f"cannot load the policy in {args.policy}: {e}") from None
+    got = getattr(policy, "method", args.method)
+    if got and got != args.method:
+        print(f"warning: {args.policy} holds a {got!r} policy, run as --method {args.method}", file=sys.stderr)
+    n = max(c.capacity[0] for c in cases)
+    m = max(c.capacity[1] for c in cases)
+    env_config = apply_overrides(policy.env_config, args.overrides)
+    env_config = dataclasses.replace(env_config, max_obstacles=max(env_config.max_obstacles, n),
+                                     max_moving=max(env_config.max_moving, m))
+    params = make_params(env_config)
+    runner = make_rollout(params, policy.act)
+    key = jax.random.PRNGKey(args.seed)
+    start = time.perf_counter()
+    compiled = runner.lower(cases[0].strip(), key).compile()
+    compile_s = time.perf_counter() - start
+
+    def plan(case):
+        t = time.perf_counter()
+        rows = jax.block_until_ready(compiled(case.strip(), key))
+        return trajectory_from_rollout(rows, float(env_config.dt), args.method, time.perf_counter() - t)
+
+    return plan, compile_s, to_dict(env_config)
+
+
+def main(argv=None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.method in LEARNED and not args.policy:
+        parser.error(f"--method {args.method} needs --policy DIR (a trained policy directory)")
+    if args.method == "hybrid_astar" and args.policy:
+        parser.error("--policy is only for the learned methods (sac, dqn, ddqn)")
+    if args.method in LEARNED and args.config:
+        parser.error("--config is the Hybrid A* config; for a learned policy use --set KEY=VALUE on its EnvConfig")
+
+    from tqdm import tqdm
+
+    from jaxpark.cases import CaseError, load_cases
+    from jaxpark.config import ConfigError
+
+    try:
+        cases = load_cases(args.cases)
+    except CaseError as e:
+        return _fail(str(e))
+    except OSError as e:
+        return _fail(f"{args.cases}: {e}")
+    names = [safe_name(c.name) for c in cases]
+    if len(set(names)) != len(names):
+        return _fail(f"{args.cases}: case names collide once made file names: {names}")
+    try:
+        if args.method == "hybrid_astar":
+            plan, cfg, config = _hybrid_planner(args)
+            compile_s = 0.0
+        else:
+            plan, compile_s, config = _learned_planner(args, cases)
+    except (ConfigError, RuntimeError) as e:
+        return _fail(str(e))
+    try:
+        os.makedirs(args.out, exist_ok=True)
+    except OSError as e:
+        return _fail(f"cannot create --out {args.out}: {e}")
+
+    records = {}
+    for case, fname in tqdm(list(zip(cases, names)), desc=f"{args.method}", unit="case", file=sys.stderr,
+                            disable=args.no_progress):
+        traj = plan(case)
+        if args.method == "hybrid_astar":
+            # The Reeds-Shepp table is built once per process, on the first case.
+            compile_s = max(compile_s, float(traj.info.get("setup_s", 0.0)))
+        traj.save_csv(os.path.join(args.out, fname + ".csv"))
+        records[case.name] = dict(case_record(case, traj), csv=fname + ".csv")
+
+    n = len(records)
+    times = sorted(r["time_s"] for r in records.values())
+    frac = lambda key: sum(bool(r[key]) for r in records.values()) / n
+    summary = {
+        "method": args.method, "compile_s": round(compile_s, 6), "cases": records,
+        "n": n, "strict_success": frac("strict"), "loose_success": frac("loose"),
+        "collision_rate": frac("collision"), "median_time_s": times[n // 2] if n % 2 else 0.5 * (times[n // 2 - 1] + times[n // 2]),
+        "max_time_s": times[-1], "cases_file": os.path.abspath(args.cases),
+        "policy": os.path.abspath(args.policy) if args.policy else None, "config": config,
+    }
+    with open(os.path.join(args.out, "summary.json"), "w", encoding="utf-8") as f:
+        json.dump(_jsonable(summary), f, indent=1)
+        f.write("\n")
+    print(f"{args.method}: {n} cases, strict {summary['strict_success']:.0%}, loose {summary['loose_success']:.0%}, "
+          f"collisions {summary['collision_rate']:.0%}, median {summary['median_time_s'] * 1e3:.1f} ms "
+          f"-> {os.path.join(args.out, 'summary.json')}")
+    return 0
+
+
+def _jsonable(value):
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and value != value:
+        return None
+    return value
+
+
+if __name__ == "__main__":
+    sys.exit(main())
