@@ -312,7 +312,7 @@ def report(results: dict, scenarios: Sequence[str], markdown: bool) -> str:
     if markdown:
         parts.append("### Planning time per case (Table II) and quality\n")
         parts.append(f"Machine: {machine_line(m)}. Planning time = wall time of one case (learned: a warm, "
-                     "compiled `make_rollout` call, which scans all `max_steps` steps whatever the episode's length; "
+                     "compiled `make_rollout` call, a `lax.while_loop` that stops when the episode ends; "
                      "Hybrid A*: `plan()`'s own time). Success judged by `jaxpark.check_trajectory` for every method.\n")
     else:
         parts.append(f"# {machine_line(m)}")
