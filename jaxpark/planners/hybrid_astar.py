@@ -63,6 +63,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from jaxpark import geometry
 from jaxpark.planners import reeds_shepp as rs
 from jaxpark.trajectory import Trajectory
 
@@ -133,17 +134,15 @@ def load_hybrid_astar_config(path: str | os.PathLike | None = None, overrides: I
 # NumPy separating-axis tests: the same math as jaxpark.geometry, vectorised with broadcasting.
 
 def boxes_overlap_np(a, b):
-    """NumPy twin of :func:`jaxpark.geometry.boxes_overlap`: True where boxes ``a`` and ``b``
-    (``[..., 5]`` = x, y, yaw, length, width; broadcast) strictly interpenetrate."""
-    a, b = np.asarray(a), np.asarray(b)
-    dx, dy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
-    ca, sa = np.cos(a[..., 2]), np.sin(a[..., 2])
-    cb, sb = np.cos(b[..., 2]), np.sin(b[..., 2])
-    return _sat(dx, dy, ca, sa, 0.5 * a[..., 3], 0.5 * a[..., 4], cb, sb, 0.5 * b[..., 3], 0.5 * b[..., 4])
+    """:func:`jaxpark.geometry.boxes_overlap` on NumPy arrays (eager, nothing to compile)."""
+    return geometry.boxes_overlap(np.asarray(a), np.asarray(b))
 
 
 def _sat(dx, dy, ca, sa, hla, hwa, cb, sb, hlb, hwb):
-    """Overlap of box a (cos/sin ca, sa; half extents hla, hwa) and box b at offset (dx, dy)."""
+    """Overlap of box a (cos/sin ca, sa; half extents hla, hwa) and box b at offset (dx, dy).
+
+    The separating-axis test of :func:`jaxpark.geometry.boxes_overlap`, taking the cosines and
+    sines precomputed: the search reuses them for every primitive sample and obstacle."""
     cr = np.abs(ca * cb + sa * sb)
     sr = np.abs(sa * cb - ca * sb)
     sep = np.abs(dx * ca + dy * sa) >= hla + hlb * cr + hwb * sr
@@ -154,13 +153,8 @@ def _sat(dx, dy, ca, sa, hla, hwa, cb, sb, hlb, hwb):
 
 
 def box_outside_lot_np(box, lot_width, lot_height):
-    """NumPy twin of :func:`jaxpark.geometry.box_outside_lot`."""
-    box = np.asarray(box)
-    x, y, yaw, length, width = (box[..., i] for i in range(5))
-    c, s = np.abs(np.cos(yaw)), np.abs(np.sin(yaw))
-    half_x = 0.5 * (length * c + width * s)
-    half_y = 0.5 * (length * s + width * c)
-    return (x - half_x < 0.0) | (x + half_x > lot_width) | (y - half_y < 0.0) | (y + half_y > lot_height)
+    """:func:`jaxpark.geometry.box_outside_lot` on NumPy arrays."""
+    return geometry.box_outside_lot(np.asarray(box), lot_width, lot_height)
 
 
 # ---------------------------------------------------------------------------------------------
