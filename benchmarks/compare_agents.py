@@ -59,7 +59,9 @@ def train_one(config_path: str, steps: int, minutes: float | None, out: str) -> 
     cfg = load_config(TrainConfig, config_path, [f"total_steps={steps}"])
     start = time.perf_counter()
     trainer = make_trainer(cfg)
-    ts = trainer.init(jax.random.PRNGKey(cfg.seed))
+    ts = trainer.init(jax.random.PRNGKey(cfg.seed))   # plans the demonstrations when the config has them
+    if trainer.pretrain is not None and cfg.demos.pretrain_steps > 0:
+        ts, _ = trainer.pretrain(ts, cfg.demos.pretrain_steps)
     while int(ts.step) < cfg.total_steps:
         if minutes is not None and time.perf_counter() - start > 60 * minutes:
             break

@@ -1,10 +1,11 @@
 """Compares ways of learning to park with SAC at the same wall-clock budget and the same evaluation.
 
-    python benchmarks/sac_methods.py [--scenario perpendicular] [--minutes 8] [--methods plain,curriculum]
+    python benchmarks/sac_methods.py [--minutes 8] [--methods plain,curriculum,demos]
                                      [--config configs/sac_perpendicular.yaml] [--episodes 128] [--json OUT]
 
 Each method is the base config (``--config``) with a few overrides (see ``METHODS``); each trains
-for ``--minutes`` of wall time (compile time included, as a user would see it) and is then
+for ``--minutes`` of wall time (demonstration planning, pretraining and compile included, as a
+user would see it) and is then
 evaluated with the deterministic policy on the same ``--episodes`` fresh random lots (the
 scenario's own starts). Results go to stdout and, with ``--json``, to a file.
 """
@@ -23,11 +24,20 @@ from jaxpark.agents import TrainConfig
 from jaxpark.agents.sac import make_eval, make_trainer
 from jaxpark.config import apply_overrides, load_config
 
+NO_DEMOS = ["demos.enabled=false", "learning_starts=10000"]
 METHODS = {
-    "plain": ["curriculum.enabled=false"],
-    "curriculum": [],
-    "curriculum_gamma995": ["gamma=0.995"],
-    "curriculum_dt02": ["env.dt=0.2", "env.max_steps=500"],
+    # SAC as in the paper: generator starts only, no demonstrations.
+    "plain": NO_DEMOS + ["curriculum.enabled=false"],
+    # Reverse curriculum of random drives out of the spot.
+    "curriculum": NO_DEMOS,
+    "curriculum_gamma995": NO_DEMOS + ["gamma=0.995"],
+    "curriculum_dt02": NO_DEMOS + ["env.dt=0.2", "env.max_steps=500"],
+    # The shipped method (the base configs): Hybrid A* demonstrations, BC, demo starts.
+    "demos": [],
+    # Ablations of it.
+    "demos_no_bc": ["demos.bc_weight=0.0", "demos.bc_weight_end=0.0"],
+    "demos_no_starts": ["demos.starts=false"],
+    "demos_no_pretrain": ["demos.pretrain_steps=0"],
 }
 
 
@@ -35,6 +45,8 @@ def run(cfg: TrainConfig, seconds: float, episodes: int, seed: int = 0) -> dict:
     start = time.perf_counter()
     trainer = make_trainer(cfg)
     ts = trainer.init(jax.random.PRNGKey(cfg.seed))
+    if trainer.pretrain is not None and cfg.demos.pretrain_steps > 0:
+        ts, _ = trainer.pretrain(ts, cfg.demos.pretrain_steps)
     ts, _ = trainer.train_chunk(ts, trainer.iters_per_chunk)
     jax.block_until_ready(ts)
     compile_s = time.perf_counter() - start
@@ -57,13 +69,16 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--config", default="configs/sac_perpendicular.yaml")
     p.add_argument("--minutes", type=float, default=8.0)
-    p.add_argument("--methods", default="plain,curriculum")
+    p.add_argument("--methods", default="plain,curriculum,demos", help=f"comma-separated, of: {', '.join(METHODS)}")
     p.add_argument("--episodes", type=int, default=128)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
     base = load_config(TrainConfig, args.config, args.set)
     results = {}
+    unknown = [m for m in args.methods.split(",") if m not in METHODS]
+    if unknown:
+        p.error(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(METHODS)}")
     for name in args.methods.split(","):
         cfg = apply_overrides(base, METHODS[name])
         print(f"== {name}: {METHODS[name]} ({args.minutes} min, nproc={os.cpu_count()}, load={os.getloadavg()[0]:.1f})", flush=True)

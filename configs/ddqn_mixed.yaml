@@ -3,9 +3,9 @@
 # network size, batch, buffer, replay ratio) so the comparison is fair; departures are marked DEPARTURE.
 algo: ddqn
 seed: 0
-# The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run is sized by
-# wall time instead (about 25 min including compile on a loaded 2-core machine).
-total_steps: 1600000
+# The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
+# whichever comes first, total_steps or time_limit_s (below).
+total_steps: 3000000
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -20,7 +20,8 @@ tau: 0.05                       # only with dqn.target_update: polyak
 batch_size: 128
 buffer_size: 300000
 obs_dtype: float16              # halves the buffer; observations are O(1) numbers
-learning_starts: 10000
+# With demonstrations the pretrained Q net acts from the start; 2000 random steps seed the buffer.
+learning_starts: 2000
 updates_per_step: 4             # 4 gradient steps per 32 env steps (replay ratio 1/8)
 grad_clip: 10.0
 log_every: 16384
@@ -28,12 +29,30 @@ eval_every: 131072
 eval_episodes: 64
 checkpoint_every: 262144
 keep_checkpoints: 2
+# Wall-clock cap (demonstration planning and compile included): 15 minutes, half of the 30-minute
+# budget, so that all six DQN / DDQN policies could be trained in one working session.
+time_limit_s: 900
 env:
   scenario: mixed
   # 32 LiDAR rays and no occupancy grid (grid_size 1): the observation shrinks from 329 to 42
   # numbers; the rays already see every box, and the first layer was a third of the compute.
   n_rays: 32
   grid_size: 1
+demos:
+  # Hybrid A* demonstrations, as for SAC (see configs/sac_perpendicular.yaml): 1000 lots planned
+  # and tracked with actions snapped to the grid below, 5000 pretraining steps, a quarter of
+  # every batch from them with DQfD's large-margin loss (margin 0.8, weight 1 -> 0.1 over 500k
+  # env steps), curriculum starts along them.
+  enabled: true
+  n_lots: 1000
+  seed: 1
+  pretrain_steps: 5000
+  batch_share: 0.25
+  bc_weight: 1.0
+  bc_weight_end: 0.1
+  bc_decay_steps: 500000
+  margin: 0.8
+  starts: true
 curriculum:
   # Reverse curriculum of starts (DESIGN §10: plain SAC found 0 % strict in 10 min).
   enabled: true
@@ -45,16 +64,20 @@ curriculum:
   p_generator_min: 0.1
   p_generator_max: 0.5
 dqn:
-  # DQN-only keys (jaxpark.agents.DQNConfig). 5 steer x 3 throttle = 15 actions: full/half lock
-  # both ways and straight; throttle is an acceleration, so -1 brakes then reverses, 0 holds the
-  # speed, +1 accelerates (the speed stays on a 0.2 m/s lattice, so a standstill is exact).
+  # DQN-only keys (jaxpark.agents.DQNConfig). 7 steer x 5 throttle = 35 actions: DEPARTURE from
+  # the 5 x 3 default, measured: the tracker parked only 23 of 60 Hybrid A* plans with its
+  # actions snapped to 5 x 3, and 60 of 60 with 7 x 5. Throttle is an acceleration, so -1 brakes
+  # then reverses, 0 holds the speed, +1 accelerates (the speed stays on a 0.1 m/s lattice, so
+  # a standstill is exact).
   double: true                  # algo ddqn forces it on anyway
-  steer_bins: [-1.0, -0.5, 0.0, 0.5, 1.0]
-  throttle_bins: [-1.0, 0.0, 1.0]
+  steer_bins: [-1.0, -0.667, -0.333, 0.0, 0.333, 0.667, 1.0]
+  throttle_bins: [-1.0, -0.5, 0.0, 0.5, 1.0]
   lr: 0.0003
-  eps_start: 1.0
-  eps_end: 0.05
-  eps_decay_steps: 250000       # env steps after learning_starts (~15 % of the budget)
+  # epsilon starts low: the pretrained Q net already parks some lots, and random actions in a
+  # 20 cm tolerance undo that (the paper's DQN starts at 1.0 without demonstrations).
+  eps_start: 0.2
+  eps_end: 0.02
+  eps_decay_steps: 300000       # env steps after learning_starts
   eps_schedule: linear
   target_update: hard           # copy every target_period gradient steps (8000 env steps here)
   target_period: 1000

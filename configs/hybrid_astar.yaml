@@ -9,6 +9,7 @@ yaw_bins: 72              # heading cells over 360 degrees (72: 5 degrees)
 
 # --- Motion primitives: constant-curvature arcs, forwards and in reverse.
 steer_samples: 5          # steering angles per direction, evenly from full left to full right lock
+curvature_scale: 1.0       # plan within this share of the curvature limit (demonstrations use 0.9: tracking headroom)
 step_length: 0.0          # m, arc length of a primitive; 0 = one grid cell diagonal
 min_step_length: 0.2      # m, a primitive that collides further on is cut back to its last free
                           #    sample if at least this long (creeping out of tight spots; 0 = off)

@@ -5,10 +5,9 @@
 algo: sac
 seed: 0
 # The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
-# whichever comes first, total_steps or time_limit_s (below). Measured 2026-12-14 with load
-# average 6-12 on the 2 cores: 590k env steps in 22 min (the first 131k, compile included, took
-# 13.5 min; later ~1000 env steps/s, i.e. ~125 gradient steps/s).
-total_steps: 1600000
+# whichever comes first, total_steps or time_limit_s (below). Alone on the 2 cores a run makes
+# ~2200 env steps/s (~275 gradient steps/s); with another training beside it, about half.
+total_steps: 3000000
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -23,7 +22,9 @@ tau: 0.05
 batch_size: 128
 buffer_size: 300000
 obs_dtype: float16              # halves the buffer; observations are O(1) numbers
-learning_starts: 10000
+# With demonstrations the pretrained actor explores from the start; 2000 random steps only
+# seed the buffer (10000 without them).
+learning_starts: 2000
 updates_per_step: 4             # 4 gradient steps per 32 env steps (replay ratio 1/8)
 grad_clip: 10.0
 log_every: 16384
@@ -31,16 +32,33 @@ eval_every: 131072
 eval_episodes: 64
 checkpoint_every: 262144
 keep_checkpoints: 2
-# Wall-clock cap (compile included) so a run fits the 30-minute budget on this shared machine.
-time_limit_s: 1320
+# Wall-clock cap (demonstration planning and compile included) inside the 30-minute budget.
+time_limit_s: 1500
 env:
   scenario: parallel
   # 32 LiDAR rays and no occupancy grid (grid_size 1): the observation shrinks from 329 to 42
   # numbers; the rays already see every box, and the first layer was a third of the compute.
   n_rays: 32
   grid_size: 1
+demos:
+  # Hybrid A* demonstrations (jaxpark/agents/demos.py), the method that made SAC park: 1000
+  # training lots planned (~20 s) and tracked in the env; 5000 pretraining gradient steps on
+  # them; a quarter of every batch from them with a behaviour-cloning term on the actor (weight
+  # 1 -> 0.1 over 500k env steps); curriculum starts along them. Measured on perpendicular, 10
+  # min each: the reverse curriculum alone 2-6 % strict on generator starts, with demonstrations
+  # 56-67 % (64-lot evaluations; see the README).
+  enabled: true
+  n_lots: 1000
+  seed: 1
+  pretrain_steps: 5000
+  batch_share: 0.25
+  bc_weight: 1.0
+  bc_weight_end: 0.1
+  bc_decay_steps: 500000
+  starts: true
 curriculum:
-  # Reverse curriculum of starts (DESIGN §10: plain SAC found 0 % strict in 10 min).
+  # Reverse curriculum of starts (DESIGN §10: plain SAC found 0 % strict in 10 min). With
+  # demos.starts the starts are demonstration states U * level of the way back from the spot.
   enabled: true
   walk_min: 0.5
   walk_max: 14.0

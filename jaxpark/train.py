@@ -100,6 +100,20 @@ def main(argv=None) -> int:
     key = jax.random.PRNGKey(cfg.seed)
     wall_offset = 0.0
     rows: list[dict] = []
+    if cfg.demos.enabled:
+        plan_bar = tqdm(total=cfg.demos.n_lots, unit="lot", desc="Hybrid A* demonstrations", dynamic_ncols=True,
+                        disable=args.no_progress)
+        try:
+            _, demo_stats = trainer.demos(lambda done, total: plan_bar.update(done - plan_bar.n))
+        except RuntimeError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        finally:
+            plan_bar.close()
+        print("demonstrations: " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                                             for k, v in demo_stats.items()), flush=True)
+        with open(os.path.join(out, "demos.json"), "w") as f:
+            json.dump(demo_stats, f, indent=1)
     if args.resume and ckpt.latest_step() is not None:
         like = jax.eval_shape(trainer.init, key)
         ts = ckpt.restore(like)
@@ -118,6 +132,13 @@ def main(argv=None) -> int:
             print(f"no checkpoint in {ckpt.directory}; starting afresh", flush=True)
         ts = trainer.init(key)
         open(metrics_path, "w").close()
+        if trainer.pretrain is not None and cfg.demos.pretrain_steps > 0:
+            t_pre = time.perf_counter()
+            ts, pre = trainer.pretrain(ts, cfg.demos.pretrain_steps)
+            jax.block_until_ready(ts)
+            print(f"pretrained on the demonstrations: {cfg.demos.pretrain_steps} gradient steps in "
+                  f"{time.perf_counter() - t_pre:.1f} s ({', '.join(f'{k} {float(v):.3g}' for k, v in pre.items())})",
+                  flush=True)
 
     stop = {"flag": False}
 

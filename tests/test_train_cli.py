@@ -90,3 +90,22 @@ def test_evaluate_json(run_dir, tmp_path):
     assert res["n"] == 2 and res["checked"] and res["per_case"][0]["name"] == "perp-000"
     assert 0.0 <= res["timeout_rate"] <= 1.0
     assert evaluate.main(["--policy", str(tmp_path), "--scenario", "parallel"]) == 2
+
+
+def test_train_with_demonstrations_resumes(tmp_path, capsys):
+    """A tiny run with Hybrid A* demonstrations: planning statistics, pretraining, then a resume
+    that restores the demonstration buffer from the checkpoint."""
+    from jaxpark import train
+    cfg = tmp_path / "demo.yaml"
+    cfg.write_text(yaml.safe_dump({**TINY, "total_steps": 64, "learning_starts": 8,
+                                   "env": {**TINY["env"], "max_steps": 400},
+                                   "demos": {"enabled": True, "n_lots": 2, "pretrain_steps": 5}}))
+    out = tmp_path / "out"
+    assert train.main(["--config", str(cfg), "--out", str(out), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "pretrained on the demonstrations: 5 gradient steps" in text
+    stats = json.loads((out / "demos.json").read_text())
+    assert stats["lots"] == 2 and stats["parked"] >= 1 and stats["transitions"] > 10
+    assert train.main(["--config", str(cfg), "--out", str(out), "--resume", "--no-progress",
+                       "--set", "total_steps=128"]) == 0
+    assert "resumed" in capsys.readouterr().out

@@ -1,7 +1,8 @@
 """Learning agents: networks, the replay buffer, SAC (and, later, DQN) and their shared trainer.
 
 - :class:`TrainConfig` is what ``configs/*.yaml`` hold (``jaxpark.config.load_config(TrainConfig, path)``):
-  the algorithm keys plus a nested ``env: jaxpark.env.EnvConfig`` and ``curriculum: CurriculumConfig``.
+  the algorithm keys plus nested ``env: jaxpark.env.EnvConfig``, ``curriculum: CurriculumConfig``,
+  ``demos: DemoConfig`` (Hybrid A* demonstrations) and ``dqn: DQNConfig``.
 - An *algorithm* (:class:`jaxpark.agents.sac.Algorithm`) is a bundle of pure functions (init,
   explore, update, act, export); :func:`get_algorithm` looks one up by ``config.algo``.
   The trainer (:func:`jaxpark.agents.sac.make_trainer`), the buffer, checkpoints and the CLI are
@@ -39,6 +40,38 @@ class CurriculumConfig:
     ema: float = 0.02
     p_generator_min: float = 0.1
     p_generator_max: float = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoConfig:
+    """Hybrid A* demonstrations (``config.demos``; see :mod:`jaxpark.agents.demos`).
+
+    ``n_lots`` training lots (key ``seed``, never an evaluation key) are planned with Hybrid A*
+    (within ``curvature_scale`` of the curvature limit) and driven through the env by a tracker;
+    the transitions of the parked ones form a fixed demonstration buffer. Then:
+
+    - ``pretrain_steps`` gradient steps on demonstration-only batches run before collection;
+    - every batch holds ``batch_share`` demonstration rows;
+    - the actor (SAC) or Q network (DQN) gets a behaviour-cloning term on those rows, of weight
+      ``bc_weight`` falling linearly to ``bc_weight_end`` over ``bc_decay_steps`` env steps
+      (SAC: squared error of the mean action, scaled by the batch's mean ``|Q|``; DQN: the DQfD
+      large-margin loss with margin ``margin``);
+    - with ``starts``, the curriculum starts episodes from demonstration states instead of random
+      drives out of the spot: a state ``U * level`` of the way back from a demonstration's end.
+    """
+
+    enabled: bool = False
+    n_lots: int = 1000
+    seed: int = 1
+    curvature_scale: float = 0.9
+    max_plan_steps: int = 600
+    pretrain_steps: int = 5000
+    batch_share: float = 0.25
+    bc_weight: float = 1.0
+    bc_weight_end: float = 0.1
+    bc_decay_steps: int = 500_000
+    margin: float = 0.8
+    starts: bool = True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,6 +131,7 @@ class TrainConfig:
     env: EnvConfig = EnvConfig()
     curriculum: CurriculumConfig = CurriculumConfig()
     dqn: DQNConfig = DQNConfig()       # only read by algo dqn / ddqn
+    demos: DemoConfig = DemoConfig()
 
 
 _REGISTRY: dict[str, str | Callable] = {"sac": "jaxpark.agents.sac:SAC", "dqn": "jaxpark.agents.dqn:DQN",
@@ -121,4 +155,4 @@ def get_algorithm(name: str):
     return target
 
 
-__all__ = ["TrainConfig", "CurriculumConfig", "DQNConfig", "register_algorithm", "get_algorithm"]
+__all__ = ["TrainConfig", "CurriculumConfig", "DemoConfig", "DQNConfig", "register_algorithm", "get_algorithm"]

@@ -137,6 +137,22 @@ def td_loss(dqn: DQNConfig, td):
     return 0.5 * td ** 2
 
 
+def margin_loss(q_all, action, margin: float):
+    """DQfD's large-margin loss ``max_a (Q(s, a) + margin [a != a_E]) - Q(s, a_E)`` per row
+    (``q_all f32[B, K]``, demonstrated ``action int32[B]``): zero once ``a_E`` leads by ``margin``."""
+    k = q_all.shape[-1]
+    bonus = margin * (1.0 - jax.nn.one_hot(action, k))
+    q_e = jnp.take_along_axis(q_all, action[:, None], axis=-1)[:, 0]
+    return jnp.max(q_all + bonus, axis=-1) - q_e
+
+
+def demo_actions(config: TrainConfig):
+    """Demonstrations for DQN: the tracker's action snapped to the nearest grid action (so the
+    applied action is one the agent can take), stored as its grid index."""
+    dqn = config.dqn
+    return (lambda a: index_to_action(dqn, action_to_index(dqn, a))), (lambda a: action_to_index(dqn, a))
+
+
 def _wmean(x, w):
     return jnp.sum(x * w) / jnp.maximum(jnp.sum(w), 1.0)
 
@@ -192,7 +208,11 @@ def make_update(double: bool | None):
         def loss_fn(q_params):
             q_all = net.apply(q_params, batch["obs"])
             q = jnp.take_along_axis(q_all, action[:, None], axis=-1)[:, 0]
-            return _wmean(td_loss(dqn, q - y), w), (q, q_all)
+            loss = _wmean(td_loss(dqn, q - y), w)
+            if "demo" in batch:  # DQfD large-margin loss on the demonstration rows
+                loss = loss + batch["bc_weight"] * _wmean(margin_loss(q_all, action, config.demos.margin),
+                                                          w * batch["demo"].astype(jnp.float32))
+            return loss, (q, q_all)
 
         (loss, (q, q_all)), grads = jax.value_and_grad(loss_fn, has_aux=True)(params["q"])
         updates, opt_q = _optimizer(config).update(grads, opt["q"], params["q"])
@@ -234,9 +254,10 @@ def _export(agent):
 
 
 DQN = Algorithm(name="dqn", init=dqn_init, explore=dqn_explore, update=make_update(None), policy=dqn_policy,
-                export=_export, stored_action=_stored_action)
+                export=_export, stored_action=_stored_action, demo_actions=demo_actions)
 DDQN = Algorithm(name="ddqn", init=dqn_init, explore=dqn_explore, update=make_update(True), policy=dqn_policy,
-                 export=_export, stored_action=_stored_action)
+                 export=_export, stored_action=_stored_action, demo_actions=demo_actions)
 
 __all__ = ["DQN", "DDQN", "DQNConfig", "action_grid", "n_actions", "index_to_action", "action_to_index",
-           "epsilon", "learning_env_steps", "q_target", "td_loss", "make_update", "check_config"]
+           "epsilon", "learning_env_steps", "q_target", "td_loss", "make_update", "check_config",
+           "margin_loss", "demo_actions"]

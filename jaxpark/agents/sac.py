@@ -10,7 +10,9 @@ tanh-squashed Gaussian policy, automatic entropy tuning of ``log alpha`` toward 
     L_alpha = - log_alpha * mean_w (log pi(a~|s) + target_entropy)
     theta'  <- (1 - tau) theta' + tau theta
 
-``mean_w`` averages over the rows flagged ``valid``. Termination (success or collision) stops the
+``mean_w`` averages over the rows flagged ``valid``. With demonstrations (``config.demos``) the
+batch carries ``demo`` flags and ``L_pi`` gains ``bc_weight * mean_demo |tanh(mu(s)) - a|^2``
+(behaviour cloning of the demonstrated action). Termination (success or collision) stops the
 bootstrap; truncation at ``max_steps`` does not (the env keeps ``terminated`` apart). The reset
 transition out of a done state is stored with ``valid = False`` and never learnt from.
 
@@ -25,6 +27,12 @@ Reverse curriculum (``config.curriculum``): the training lots start either at th
 start or at :func:`walk_start`, a random collision-free drive *out of* the parked pose; the drive
 length grows with a level that follows the success rate of such episodes. Because the kinematic
 model is reversible, every such start has a feasible path to the spot.
+
+Demonstrations (``config.demos``, :mod:`jaxpark.agents.demos`): Hybrid A* plans of training lots,
+driven through the env, form a fixed buffer kept in the training state. The run starts with
+``pretrain_steps`` updates on demonstration-only batches; afterwards every batch holds a share of
+demonstration rows (flagged ``demo``, with the current ``bc_weight``), and the curriculum starts
+episodes from demonstration states instead of random drives. This is what makes the agents park.
 """
 
 from __future__ import annotations
@@ -60,6 +68,9 @@ class Algorithm(NamedTuple):
     - ``policy(config) -> fn(export_params, obs f32[..., D]) -> f32[..., 2]`` (deterministic)
     - ``export(agent) -> export_params`` (what a shipped policy keeps: the actor)
     - ``stored_action(action_dim) -> example`` (one stored action: f32[2] here, int32[] for DQN)
+    - ``demo_actions(config) -> (quantize, store)`` or None: how a demonstration's continuous
+      action is mapped onto the action set before it is applied, and what the buffer stores
+      (None: applied and stored as they are)
     """
 
     name: str
@@ -69,6 +80,7 @@ class Algorithm(NamedTuple):
     policy: Callable
     export: Callable
     stored_action: Callable
+    demo_actions: Callable | None = None
 
 
 def _nets(config: TrainConfig):
@@ -133,7 +145,11 @@ def sac_losses(config: TrainConfig, params, target_params, log_alpha, batch, key
         mean, log_std = actor.apply(actor_params, batch["obs"])
         a, logp = squash_sample(mean, log_std, k_pi)
         q = critic.apply(jax.lax.stop_gradient(params["critic"]), batch["obs"], a)
-        return _wmean(alpha * logp - jnp.min(q, axis=0), w), logp
+        loss = _wmean(alpha * logp - jnp.min(q, axis=0), w)
+        if "demo" in batch:  # behaviour cloning of the demonstration rows
+            bc = jnp.sum((deterministic_action(mean) - batch["action"]) ** 2, axis=-1)
+            loss = loss + batch["bc_weight"] * _wmean(bc, w * batch["demo"].astype(jnp.float32))
+        return loss, logp
 
     def alpha_loss(la, logp):
         return -la * _wmean(jax.lax.stop_gradient(logp) + target_entropy(config), w)
@@ -220,28 +236,41 @@ def walk_start(case, key, distance, n_segments: int = 4, n_sub: int = 6, n_candi
     return poses[far]
 
 
-def curriculum_case(case, key, level, cur):
-    """``(case, used_walk)``: ``case`` with its start replaced by a :func:`walk_start` (probability
-    ``1 - p_generator(level)``); moving boxes near the new start are removed."""
+def curriculum_case(case, key, level, cur, demos=None):
+    """``(case, used_walk, speed_steer)``: ``case`` with its start replaced (probability
+    ``1 - p_generator(level)``) by a :func:`walk_start` or, given ``demos``, by a demonstration
+    state ``U * level`` of the way back from its end (on that demonstration's lot; ``speed_steer``
+    f32[2] is then its speed and steering, else zeros). Moving boxes near the new start are removed."""
     k_choice, k_dist, k_walk = jax.random.split(key, 3)
     p_gen = cur.p_generator_min + (cur.p_generator_max - cur.p_generator_min) * level
     use_walk = jax.random.uniform(k_choice) >= p_gen
-    distance = cur.walk_min + jax.random.uniform(k_dist) * level * (cur.walk_max - cur.walk_min)
-    start = jnp.where(use_walk, walk_start(case, k_walk, distance), case.start)
+    if demos is None:
+        distance = cur.walk_min + jax.random.uniform(k_dist) * level * (cur.walk_max - cur.walk_min)
+        start, speed_steer = walk_start(case, k_walk, distance), jnp.zeros((2,), jnp.float32)
+    else:
+        from jaxpark.agents.demos import demo_start
+        demo_case, pose = demo_start(demos, k_walk, level)
+        case = jax.tree_util.tree_map(lambda a, b: jnp.where(use_walk, a, b), demo_case, case)
+        start, speed_steer = pose[:3], jnp.where(use_walk, pose[3:5], 0.0)
+    start = jnp.where(use_walk, start, case.start)
     foot = case.car.footprint(start[0], start[1], start[2]).at[3:5].add(2.0)
     moving_hit = geometry.boxes_overlap(foot, case.moving[:, :5])
     moving_mask = jnp.where(use_walk, case.moving_mask & ~moving_hit, case.moving_mask)
-    return case.replace(start=start, moving_mask=moving_mask), use_walk
+    return case.replace(start=start, moving_mask=moving_mask), use_walk, speed_steer
 
 
-def training_step(params: EnvParams, config: TrainConfig, state: State, action, level):
-    """``jaxpark.step`` with the curriculum's starts for the lots that reset; ``(state, used_walk)``."""
+def training_step(params: EnvParams, config: TrainConfig, state: State, action, level, demos=None):
+    """``jaxpark.step`` with the curriculum's starts for the lots that reset; ``(state, used_walk)``.
+    ``demos`` (a :class:`~jaxpark.agents.demos.Demos`) makes the starts demonstration states."""
     cur = config.curriculum
     if not cur.enabled:
         return env_step(params, state, action), jnp.zeros((), bool)
     key, k_lot, k_obs, k_cur = jax.random.split(state.key, 4)
-    case, used_walk = curriculum_case(sample_lot(params, k_lot, state.case.capacity), k_cur, level, cur)
+    use_demos = demos if config.demos.starts else None
+    case, used_walk, speed_steer = curriculum_case(sample_lot(params, k_lot, state.case.capacity), k_cur, level,
+                                                   cur, use_demos)
     fresh = _first_state(params, case, key)
+    fresh = fresh.replace(vehicle=fresh.vehicle.replace(v=speed_steer[0], steer=speed_steer[1]))
     running = _advance(params, state, action).replace(key=key)
     chosen = jax.tree_util.tree_map(lambda a, b: jnp.where(state.done, a, b), fresh, running)
     return _observed(params, chosen, k_obs), used_walk & state.done
@@ -271,6 +300,7 @@ class TrainingState:
     level: jnp.ndarray           # curriculum level in [0, 1]
     walk_ema: jnp.ndarray        # success EMA of walk-start episodes
     stats: dict                  # cumulative episode counters (STAT_KEYS)
+    demos: Any = None            # jaxpark.agents.demos.Demos (fixed) or None
 
     @property
     def agent(self):
@@ -286,6 +316,8 @@ class Trainer(NamedTuple):
     train_chunk: Callable    # (TrainingState, n_iters static) -> (TrainingState, metrics)
     evaluate: Callable       # (export_params, key) -> dict of eval metrics
     iters_per_chunk: int
+    demos: Callable = lambda progress=None: (None, {})   # -> (Demos or None, stats); built once, cached
+    pretrain: Callable | None = None       # (TrainingState, n_steps static) -> (TrainingState, metrics)
 
 
 def _iteration(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: TrainingState):
@@ -294,7 +326,8 @@ def _iteration(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: Trai
     states = ts.env_states
     uniform = ts.step < config.learning_starts
     env_action, stored_action = algo.explore(config, ts.agent, states.obs, k_act, uniform)
-    nxt, used_walk = jax.vmap(training_step, in_axes=(None, None, 0, 0, None))(params, config, states, env_action, ts.level)
+    nxt, used_walk = jax.vmap(training_step, in_axes=(None, None, 0, 0, None, None))(
+        params, config, states, env_action, ts.level, ts.demos)
     valid = ~states.done
     buffer = rb.add(ts.buffer, {"obs": states.obs, "action": stored_action, "reward": nxt.reward,
                                 "next_obs": nxt.obs, "terminated": nxt.info["terminated"], "valid": valid})
@@ -322,7 +355,8 @@ def _iteration(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: Trai
 
     # The batches are drawn here, outside the cond, so the (large) buffer is not a cond operand.
     k_sample, k_upd = jax.random.split(k_upd)
-    batches = jax.vmap(lambda k: rb.sample(buffer, k, config.batch_size))(jax.random.split(k_sample, config.updates_per_step))
+    batches = jax.vmap(lambda k: _mixed_batch(config, buffer, ts.demos, k, ts.step))(
+        jax.random.split(k_sample, config.updates_per_step))
 
     def updates(agent, key, batches):
         def one(agent, kb):
@@ -339,7 +373,63 @@ def _iteration(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: Trai
     return ts, metrics
 
 
-def _init_state(config: TrainConfig, algo: Algorithm, params: EnvParams, key) -> TrainingState:
+def bc_weight(config: TrainConfig, step):
+    """The behaviour-cloning weight after ``step`` env steps (linear from ``bc_weight`` to ``bc_weight_end``)."""
+    d = config.demos
+    frac = jnp.clip(step / max(d.bc_decay_steps, 1), 0.0, 1.0) if d.bc_decay_steps > 0 else 0.0
+    return jnp.asarray(d.bc_weight + (d.bc_weight_end - d.bc_weight) * frac, jnp.float32)
+
+
+def demo_rows(config: TrainConfig) -> int:
+    """How many rows of a batch come from the demonstrations."""
+    return int(round(config.batch_size * config.demos.batch_share)) if config.demos.enabled else 0
+
+
+def _mixed_batch(config: TrainConfig, buffer, demos, key, step):
+    """A batch of ``batch_size`` rows: :func:`demo_rows` from the demonstrations (flagged ``demo``),
+    the rest from the replay buffer; without demonstrations, a plain replay batch."""
+    if demos is None:
+        return rb.sample(buffer, key, config.batch_size)
+    k_own, k_demo = jax.random.split(key)
+    n_demo = demo_rows(config)
+    own = rb.sample(buffer, k_own, config.batch_size - n_demo)
+    demo = rb.sample(demos.buffer, k_demo, n_demo)
+    batch = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b.astype(a.dtype)]), own, demo)
+    flag = jnp.arange(config.batch_size) >= config.batch_size - n_demo
+    return {**batch, "demo": flag, "bc_weight": bc_weight(config, step)}
+
+
+def _pretrain(config: TrainConfig, algo: Algorithm, ts: TrainingState, n_steps: int):
+    """``n_steps`` gradient steps on demonstration-only batches (before any collection)."""
+    def body(agent, key):
+        k_batch, k_upd = jax.random.split(key)
+        batch = rb.sample(ts.demos.buffer, k_batch, config.batch_size)
+        batch = {**batch, "demo": jnp.ones((config.batch_size,), bool), "bc_weight": bc_weight(config, 0)}
+        return algo.update(config, agent, batch, k_upd)
+
+    key, k_run = jax.random.split(ts.key)
+    agent, metrics = jax.lax.scan(body, ts.agent, jax.random.split(k_run, n_steps))
+    return ts.replace(**agent, key=key), jax.tree_util.tree_map(jnp.mean, metrics)
+
+
+def _demo_builder(config: TrainConfig, algo: Algorithm, params: EnvParams):
+    """``(progress=None) -> (Demos or None, stats)``, computed on the first call and cached;
+    ``progress(done, total)`` is called after each planned lot."""
+    cache = {}
+
+    def get(progress=None):
+        if not config.demos.enabled:
+            return None, {}
+        if "demos" not in cache:
+            from jaxpark.agents.demos import build_demos
+            quantize, store = algo.demo_actions(config) if algo.demo_actions else (None, None)
+            cache["demos"] = build_demos(params, config.demos, store, quantize, config.obs_dtype, progress)
+        return cache["demos"]
+
+    return get
+
+
+def _init_state(config: TrainConfig, algo: Algorithm, params: EnvParams, key, demos=None) -> TrainingState:
     k_agent, k_env, k_next = jax.random.split(key, 3)
     from jaxpark.env import reset
     agent = jax.jit(algo.init, static_argnums=(0, 2, 3))(config, k_agent, params.obs_dim, ACTION_DIM)
@@ -355,7 +445,7 @@ def _init_state(config: TrainConfig, algo: Algorithm, params: EnvParams, key) ->
     return TrainingState(**agent, env_states=states, buffer=buffer, step=jnp.zeros((), jnp.int32), key=k_next,
                          episode_return=jnp.zeros((n,)), episode_walk=jnp.zeros((n,), bool),
                          level=jnp.asarray(config.curriculum.level_init, jnp.float32), walk_ema=jnp.zeros(()),
-                         stats={k: jnp.zeros(()) for k in STAT_KEYS})
+                         stats={k: jnp.zeros(()) for k in STAT_KEYS}, demos=demos)
 
 
 def _run(config, algo, params, ts, n_iters: int):
@@ -403,13 +493,19 @@ def make_trainer(config: TrainConfig, wrap: Callable | None = None, donate: bool
     algo = get_algorithm(config.algo)
     params = make_params(config.env)
     iters = max(1, config.log_every // config.num_envs)
-    init = functools.partial(_init_state, config, algo, params)   # eager: a jitted init constant-folds the big zero buffer (minutes of XLA compile)
+    demos = _demo_builder(config, algo, params)
+
+    def init(key):  # eager: a jitted init constant-folds the big zero buffer (minutes of XLA compile)
+        return _init_state(config, algo, params, key, demos()[0])
+
     def run(ts, n_iters):
         return _run(config, algo, params, ts, n_iters)
 
     chunk = jax.jit(wrap(run) if wrap else run, static_argnums=1, donate_argnums=0 if donate else ())
+    pretrain = jax.jit(functools.partial(_pretrain, config, algo), static_argnums=1) if config.demos.enabled else None
     return Trainer(config=config, algo=algo, params=params, init=init, train_chunk=chunk,
-                   evaluate=make_eval(config, algo, params, config.eval_episodes), iters_per_chunk=iters)
+                   evaluate=make_eval(config, algo, params, config.eval_episodes), iters_per_chunk=iters,
+                   demos=demos, pretrain=pretrain)
 
 
 def make_train(config: TrainConfig) -> Callable:
@@ -420,8 +516,12 @@ def make_train(config: TrainConfig) -> Callable:
     iters = max(1, config.log_every // config.num_envs)
     n_chunks = max(1, -(-config.total_steps // (iters * config.num_envs)))
 
+    demos = _demo_builder(config, algo, params)()[0]  # host-side planning, before tracing
+
     def train(key):
-        ts = _init_state(config, algo, params, key)
+        ts = _init_state(config, algo, params, key, demos)
+        if demos is not None and config.demos.pretrain_steps > 0:
+            ts, _ = _pretrain(config, algo, ts, config.demos.pretrain_steps)
 
         def chunk(ts, _):
             return _run(config, algo, params, ts, iters)
@@ -433,4 +533,4 @@ def make_train(config: TrainConfig) -> Callable:
 
 __all__ = ["Algorithm", "SAC", "TrainingState", "Trainer", "make_trainer", "make_train", "soft_target",
            "sac_losses", "sac_update", "walk_start", "curriculum_case", "training_step", "make_eval",
-           "target_entropy"]
+           "target_entropy", "bc_weight", "demo_rows"]

@@ -87,6 +87,8 @@ class HybridAStarConfig:
     yaw_bins: int = 72                  # heading cells over 360 degrees
     # Motion primitives.
     steer_samples: int = 5              # steering angles per direction, from -max to +max lock
+    curvature_scale: float = 1.0        # plan with at most this share of the car's curvature limit
+                                        # (< 1 leaves a tracking controller steering headroom)
     step_length: float = 0.0            # m, arc length of a primitive; 0: one cell diagonal
     min_step_length: float = 0.2        # m, a primitive blocked further on is kept up to its
                                         # last free sample when at least this long (0: never cut)
@@ -415,7 +417,9 @@ class _Problem:
         self.curvature_limit = math.tan(self.max_steer) / self.wheelbase
         # Plan a hair inside the limit: a dt sample interval on an arc of curvature k has
         # |dyaw| / chord = k * x / sin(x) (x = k ds / 2), up to 1.0002 k at full speed here.
-        self.kmax = self.curvature_limit * (1.0 - CURVATURE_SLACK)
+        if not 0.0 < cfg.curvature_scale <= 1.0:
+            raise ValueError(f"curvature_scale must be in (0, 1], got {cfg.curvature_scale}")
+        self.kmax = self.curvature_limit * (1.0 - CURVATURE_SLACK) * cfg.curvature_scale
         self.radius = 1.0 / self.kmax
         self.lot = tuple(float(v) for v in np.asarray(case.lot))
         self.start = tuple(float(v) for v in np.asarray(case.start, np.float64))

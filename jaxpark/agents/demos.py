@@ -1,0 +1,224 @@
+"""Demonstrations: Hybrid A* plans of random training lots, driven through the env by a tracker.
+
+A demonstration is made in three steps:
+
+1. :func:`plan_references` samples lots from the env's own generator (a key the evaluation never
+   uses) and plans each with :func:`jaxpark.planners.hybrid_astar.plan` on the host (~30 ms a
+   lot). The planner's trajectory is a reference, not yet env experience: it follows exact arcs.
+2. :func:`track` drives each lot in the env (``jax.vmap`` over lots, ``lax.scan`` over steps)
+   with a feedback tracker that, at step ``k``, picks the speed that reaches reference sample
+   ``k + 1`` along the current heading and the steering that turns to its heading (plus a small
+   correction of the lateral offset). Every transition is therefore a real env transition with its
+   noisy observation and reward. ``quantize`` maps each action onto an action set first (DQN's grid).
+3. :func:`demo_transitions` keeps the transitions of the lots the tracker parked (strict success)
+   as a flat dict of arrays, the same fields the replay buffer stores.
+
+The trainer (:mod:`jaxpark.agents.sac`) mixes a share of demonstration rows into every batch and
+adds a behaviour-cloning term on them (see ``DemoConfig``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from flax import struct
+
+from jaxpark import geometry
+from jaxpark.agents import replay as rb
+from jaxpark.cases import Case, stack_cases, unstack_cases
+from jaxpark.env import EnvParams, _advance, _observed, reset_to, sample_lot
+
+#: Key salt of the demonstration lots (the evaluation draws from other keys).
+DEMO_SALT = 0xDE30
+
+
+def _demo_planner():
+    from jaxpark.planners.hybrid_astar import HybridAStarConfig
+    # 90 % of the curvature limit: on a full-lock arc the tracker has no steering left to correct
+    # the half-step heading lag of the Euler model, and drifts ~6 cm per arc (measured: 75 % of
+    # perpendicular lots parked at 1.0, 100 % at 0.9 with a 5 mm worst tracking error).
+    return HybridAStarConfig(curvature_scale=0.9)
+
+
+DEMO_PLANNER = _demo_planner()
+
+
+def plan_references(params: EnvParams, n_lots: int, seed: int, planner_config=None, max_steps: int = 600,
+                    progress: Callable | None = None):
+    """Plans ``n_lots`` fresh lots of ``params.scenario``.
+
+    Returns ``(cases, refs, lengths, stats)``: the planned lots (a stacked :class:`Case` of the
+    solved ones), ``refs f32[n, max_steps, 4]`` (rear-axle ``x, y, yaw`` and ``steer`` of each
+    reference sample, the last sample repeated to the end), ``lengths int32[n]`` and a dict of
+    planning statistics. Lots the planner does not solve, or whose plan is longer than
+    ``max_steps`` samples, are dropped.
+    """
+    from jaxpark.planners import hybrid_astar
+
+    if planner_config is None:
+        planner_config = DEMO_PLANNER
+    if n_lots < 1:
+        raise ValueError(f"n_lots must be >= 1, got {n_lots}")
+    keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), DEMO_SALT), n_lots)
+    batch = jax.device_get(jax.jit(jax.vmap(sample_lot, in_axes=(None, 0)))(params, keys))
+    lots = unstack_cases(batch, scenario=params.scenario)
+    max_steps = min(max_steps, int(params.max_steps))  # a longer plan could not park before truncation
+    kept, refs, lengths, times = [], [], [], []
+    unsolved = too_long = 0
+    t0 = time.perf_counter()
+    for i, case in enumerate(lots):
+        traj = hybrid_astar.plan(case, planner_config)
+        times.append(traj.time_s)
+        if progress is not None:
+            progress(i + 1, n_lots)
+        if not traj.success:
+            unsolved += 1
+            continue
+        if len(traj) > max_steps:
+            too_long += 1
+            continue
+        ref = np.stack([traj.x, traj.y, traj.yaw, traj.steer], axis=1)
+        pad = np.repeat(ref[-1:], max_steps - len(ref), axis=0)
+        kept.append(case)
+        refs.append(np.concatenate([ref, pad]).astype(np.float32))
+        lengths.append(len(traj))
+    if not kept:
+        raise RuntimeError(f"Hybrid A* solved none of the {n_lots} demonstration lots of {params.scenario!r}")
+    stats = {"lots": n_lots, "planned": len(kept), "unsolved": unsolved, "too_long": too_long,
+             "plan_s": time.perf_counter() - t0, "median_plan_ms": 1e3 * float(np.median(times))}
+    return stack_cases(kept), np.stack(refs), np.asarray(lengths, np.int32), stats
+
+
+def tracker_action(car, vehicle, target, after, dt, max_speed, max_accel, lateral_gain: float = 0.3):
+    """The action ``f32[2]`` that drives ``vehicle`` to the reference sample ``target``
+    (``x, y, yaw, steer``) in one env step, ``after`` being the sample that follows it.
+
+    The env moves the car along its *old* heading, so the heading it turns to is the direction
+    of the next chord (``target -> after``: the mean of their headings), not ``target``'s own
+    heading; steering to the reference headings would drift off an arc by about one step length.
+    """
+    c, s = jnp.cos(vehicle.yaw), jnp.sin(vehicle.yaw)
+    dx, dy = target[0] - vehicle.x, target[1] - vehicle.y
+    along, lateral = dx * c + dy * s, -dx * s + dy * c
+    v_want = jnp.clip(along / dt, -max_speed, max_speed)
+    throttle = jnp.clip((v_want - vehicle.v) / (max_accel * dt), -1.0, 1.0)
+    v_new = jnp.clip(vehicle.v + throttle * max_accel * dt, -max_speed, max_speed)
+    step = v_new * dt
+    chord = target[2] + 0.5 * geometry.wrap_angle(after[2] - target[2])
+    turn = geometry.wrap_angle(chord - vehicle.yaw) + lateral_gain * lateral * jnp.sign(step)
+    moving = jnp.abs(step) > 1e-4
+    steer = jnp.where(moving, jnp.arctan(car.wheelbase * turn / jnp.where(moving, step, 1.0)), target[3])
+    return jnp.stack([jnp.clip(steer / car.max_steer, -1.0, 1.0), throttle])
+
+
+def track(params: EnvParams, case: Case, ref, length, key, n_steps: int, quantize: Callable | None = None):
+    """Drives one lot along its reference for ``n_steps`` env steps (stopping at done).
+
+    Returns a dict of per-step arrays (``obs``, ``action``, ``reward``, ``next_obs``,
+    ``terminated``, ``valid``: the step was taken from a running state, ``pose``: the vehicle's
+    ``x, y, yaw, v, steer`` before the step) and ``success`` (strict).
+    """
+    state = reset_to(params, case, key)
+
+    def body(st, k):
+        target, after = ref[jnp.minimum(k + 1, length - 1)], ref[jnp.minimum(k + 2, length - 1)]
+        action = tracker_action(st.case.car, st.vehicle, target, after, params.dt, params.max_speed, params.max_accel)
+        if quantize is not None:
+            action = quantize(action)
+        nxt = _observed(params, _advance(params, st, action), jax.random.fold_in(st.key, k))
+        running = ~st.done
+        v = st.vehicle
+        row = {"obs": st.obs, "action": action, "reward": nxt.reward, "next_obs": nxt.obs,
+               "terminated": nxt.info["terminated"], "valid": running,
+               "pose": jnp.stack([v.x, v.y, v.yaw, v.v, v.steer])}
+        nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(running, a, b), nxt, st)
+        return nxt, row
+
+    final, rows = jax.lax.scan(body, state, jnp.arange(n_steps))
+    return rows, final.info["success"]
+
+
+def demo_transitions(params: EnvParams, n_lots: int, seed: int, planner_config=None, max_steps: int = 600,
+                     quantize: Callable | None = None, progress: Callable | None = None):
+    """Demonstration transitions of the parked lots: ``(data, lots, stats)``.
+
+    ``data`` maps ``obs f32[M, D]``, ``action f32[M, 2]``, ``reward f32[M]``, ``next_obs``,
+    ``terminated bool[M]``, ``valid bool[M]`` (all True), ``pose f32[M, 5]`` and ``lot int32[M]``
+    (index into ``lots``, the stacked parked cases, NumPy) over the ``M`` transitions of the lots
+    that the tracker parked; ``stats`` adds the tracking success to the planning statistics.
+    """
+    cases, refs, lengths, stats = plan_references(params, n_lots, seed, planner_config, max_steps, progress)
+    n_steps = int(lengths.max()) + 20
+    keys = jax.random.split(jax.random.PRNGKey(seed + 1), len(lengths))
+    run = jax.jit(jax.vmap(lambda c, r, l, k: track(params, c, r, l, k, n_steps, quantize)))
+    rows, success = jax.device_get(run(cases, jnp.asarray(refs), jnp.asarray(lengths), keys))
+    keep = rows["valid"] & success[:, None]
+    data = {k: v[keep] for k, v in rows.items()}
+    stats = {**stats, "parked": int(success.sum()), "transitions": int(keep.sum()),
+             "mean_steps": float(keep.sum() / max(int(success.sum()), 1))}
+    if stats["parked"] == 0:
+        raise RuntimeError(f"the tracker parked none of the {len(lengths)} planned lots of {params.scenario!r}")
+    parked = np.flatnonzero(success)
+    data["lot"] = np.repeat(np.arange(len(parked), dtype=np.int32), keep[parked].sum(axis=1))
+    lots = jax.tree_util.tree_map(lambda a: np.asarray(a)[parked], jax.device_get(cases))
+    return data, lots, stats
+
+
+@struct.dataclass
+class Demos:
+    """A fixed demonstration set: its transitions (a full :class:`ReplayBuffer` of the fields the
+    trainer's buffer stores) and, for curriculum starts, the parked lots with the vehicle state of
+    every row (``pose f32[M, 5]``), each lot's first row and row count."""
+
+    buffer: rb.ReplayBuffer
+    pose: jnp.ndarray        # f32[M, 5]: x, y, yaw, v, steer before each transition
+    cases: Case              # [K] the demonstration lots
+    first: jnp.ndarray       # int32[K]: first row of each lot
+    count: jnp.ndarray       # int32[K]: rows of each lot
+
+
+def build_demos(params: EnvParams, config, stored_action: Callable | None = None, quantize: Callable | None = None,
+                obs_dtype="float16", progress: Callable | None = None):
+    """A :class:`Demos` for ``config`` (a :class:`~jaxpark.agents.DemoConfig`) and its statistics.
+
+    ``quantize`` maps a tracker action onto the agent's action set before it is applied;
+    ``stored_action`` maps the applied action to what the buffer stores (DQN: a grid index).
+    """
+    from jaxpark.planners.hybrid_astar import HybridAStarConfig
+
+    planner = HybridAStarConfig(curvature_scale=config.curvature_scale)
+    data, lots, stats = demo_transitions(params, config.n_lots, config.seed, planner, config.max_plan_steps,
+                                         quantize, progress)
+    action = data["action"] if stored_action is None else np.asarray(stored_action(jnp.asarray(data["action"])))
+    rows = {"obs": data["obs"], "action": action, "reward": data["reward"], "next_obs": data["next_obs"],
+            "terminated": data["terminated"], "valid": data["valid"]}
+    example = jax.tree_util.tree_map(lambda a: a[0], rows)
+    dtype = jnp.dtype(obs_dtype)
+    buffer = rb.add(rb.init(example, len(data["obs"]), {"obs": dtype, "next_obs": dtype}), rows)
+    count = np.bincount(data["lot"], minlength=len(np.asarray(lots.start))).astype(np.int32)
+    first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int32)
+    demos = Demos(buffer=buffer, pose=jnp.asarray(data["pose"], jnp.float32),
+                  cases=jax.tree_util.tree_map(jnp.asarray, lots), first=jnp.asarray(first), count=jnp.asarray(count))
+    return demos, stats
+
+
+def demo_start(demos: Demos, key, level):
+    """``(case, vehicle pose f32[5])``: a random demonstration lot started ``U * level`` of the
+    way back from the end of its demonstration (level 0: its last state, 1: anywhere)."""
+    k_lot, k_back = jax.random.split(key)
+    j = jax.random.randint(k_lot, (), 0, demos.first.shape[0])
+    count = demos.count[j]
+    back = jnp.floor(jax.random.uniform(k_back) * level * count).astype(jnp.int32)
+    row = demos.first[j] + jnp.clip(count - 1 - back, 0, count - 1)
+    case = jax.tree_util.tree_map(lambda a: a[j], demos.cases)
+    return case, demos.pose[row]
+
+
+__all__ = ["plan_references", "tracker_action", "track", "demo_transitions", "Demos", "build_demos", "demo_start",
+           "DEMO_SALT", "DEMO_PLANNER"]
