@@ -5,7 +5,9 @@ algo: dqn
 seed: 0
 # The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
 # whichever comes first, total_steps or time_limit_s (below).
-total_steps: 3000000
+# The shipped policy policies/dqn_perpendicular is this config's run: 2277376 env steps in 903 s here
+# (another training shared the 2 cores); total_steps makes the run reproducible by step count.
+total_steps: 2277376
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.

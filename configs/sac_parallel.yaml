@@ -5,9 +5,11 @@
 algo: sac
 seed: 0
 # The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
-# whichever comes first, total_steps or time_limit_s (below). Alone on the 2 cores a run makes
-# ~2200 env steps/s (~275 gradient steps/s); with another training beside it, about half.
-total_steps: 3000000
+# whichever comes first, total_steps or time_limit_s (below). Alone on the 2 cores a
+# perpendicular run makes ~2 500 env steps/s (~310 gradient steps/s); beside another training ~1 500.
+# The shipped policy policies/sac_parallel is this config's run: 2048000 env steps in 1503 s here
+# (another training shared the 2 cores); total_steps makes the run reproducible by step count.
+total_steps: 2048000
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.

@@ -100,11 +100,19 @@ def main(argv=None) -> int:
     key = jax.random.PRNGKey(cfg.seed)
     wall_offset = 0.0
     rows: list[dict] = []
-    if cfg.demos.enabled:
+    demos_path = os.path.join(out, "demos.npz")
+    if cfg.demos.enabled and args.resume and ckpt.latest_step() is not None and os.path.exists(demos_path):
+        from jaxpark.agents.demos import load_demos
+        stats_path = os.path.join(out, "demos.json")
+        stats = json.load(open(stats_path)) if os.path.exists(stats_path) else {}
+        trainer.demos.put(load_demos(demos_path), stats)
+        print(f"demonstrations: reusing {demos_path}", flush=True)
+    elif cfg.demos.enabled:
+        from jaxpark.agents.demos import save_demos
         plan_bar = tqdm(total=cfg.demos.n_lots, unit="lot", desc="Hybrid A* demonstrations", dynamic_ncols=True,
                         disable=args.no_progress)
         try:
-            _, demo_stats = trainer.demos(lambda done, total: plan_bar.update(done - plan_bar.n))
+            demos, demo_stats = trainer.demos(lambda done, total: plan_bar.update(done - plan_bar.n))
         except RuntimeError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
@@ -114,6 +122,7 @@ def main(argv=None) -> int:
                                              for k, v in demo_stats.items()), flush=True)
         with open(os.path.join(out, "demos.json"), "w") as f:
             json.dump(demo_stats, f, indent=1)
+        save_demos(demos_path, demos)
     if args.resume and ckpt.latest_step() is not None:
         like = jax.eval_shape(trainer.init, key)
         ts = ckpt.restore(like)

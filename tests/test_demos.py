@@ -96,14 +96,26 @@ def test_tracker_stays_on_the_planned_path():
     assert dev.max() < 0.02, dev.max()
 
 
+def test_save_and_load_demos_round_trip(built, tmp_path):
+    demos, _ = built
+    dm.save_demos(tmp_path / "d.npz", demos)
+    back = dm.load_demos(tmp_path / "d.npz")
+    assert jax.tree_util.tree_structure(back) == jax.tree_util.tree_structure(demos)
+    for a, b in zip(jax.tree_util.tree_leaves(back), jax.tree_util.tree_leaves(demos)):
+        np.testing.assert_array_equal(a, b)
+    np.savez(tmp_path / "bad.npz", pose=np.zeros(3))
+    with pytest.raises(ValueError, match="bad.npz.*missing"):
+        dm.load_demos(tmp_path / "bad.npz")
+
+
 def test_demo_start_levels(built):
     demos, _ = built
     keys = jax.random.split(jax.random.PRNGKey(0), 64)
     case0, pose0 = jax.vmap(dm.demo_start, in_axes=(None, 0, None))(demos, keys, 0.0)
     last = demos.first + demos.count - 1
-    lots = [int(np.argmin(np.abs(demos.cases.start[:, 0] - s[0]).sum() if False else
-                          np.abs(np.asarray(demos.cases.spot) - np.asarray(c)).sum(axis=1))) for s, c in zip(case0.start, case0.spot)]
-    for p, j in zip(pose0, lots):   # level 0: the last state before parking
+    spots = np.asarray(demos.cases.spot)
+    lots = [int(np.argmin(np.abs(spots - np.asarray(c)).sum(axis=1))) for c in case0.spot]
+    for p, j in zip(pose0, lots):   # level 0: the last state before parking, on that lot
         np.testing.assert_allclose(p, demos.pose[last[j]], atol=1e-6)
     _, pose1 = jax.vmap(dm.demo_start, in_axes=(None, 0, None))(demos, keys, 1.0)
     rows = [int(np.argmin(np.abs(np.asarray(demos.pose) - np.asarray(p)).sum(axis=1))) for p in pose1]
@@ -178,3 +190,18 @@ def test_curvature_scale_is_validated():
     case = jaxpark.make("perpendicular").sample_lot(jax.random.PRNGKey(0))
     with pytest.raises(ValueError, match="curvature_scale"):
         plan(case, HybridAStarConfig(curvature_scale=1.5))
+
+
+def test_training_step_starts_from_demonstration_states(built):
+    """A lot that resets under the curriculum starts at a demonstration state, speed and steering
+    included (p_generator 0: always a curriculum start)."""
+    demos, _ = built
+    cfg = dataclasses.replace(TINY, curriculum=CurriculumConfig(p_generator_min=0.0, p_generator_max=0.0))
+    state = jaxpark.reset(PARAMS, jax.random.PRNGKey(0))
+    state = state.replace(done=jnp.ones((), bool), case=jax.tree_util.tree_map(lambda a: a[0], demos.cases))
+    nxt, used = sac.training_step(PARAMS, cfg, state, jnp.zeros(2), jnp.asarray(0.0), demos)
+    assert bool(used) and not bool(nxt.done)
+    v = nxt.vehicle
+    pose = np.array([v.x, v.y, v.yaw, v.v, v.steer])
+    last = np.asarray(demos.first + demos.count - 1)
+    assert np.min(np.abs(np.asarray(demos.pose)[last] - pose).sum(axis=1)) < 1e-5

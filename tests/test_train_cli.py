@@ -106,6 +106,8 @@ def test_train_with_demonstrations_resumes(tmp_path, capsys):
     assert "pretrained on the demonstrations: 5 gradient steps" in text
     stats = json.loads((out / "demos.json").read_text())
     assert stats["lots"] == 2 and stats["parked"] >= 1 and stats["transitions"] > 10
+    assert (out / "demos.npz").stat().st_size > 1000
     assert train.main(["--config", str(cfg), "--out", str(out), "--resume", "--no-progress",
                        "--set", "total_steps=128"]) == 0
-    assert "resumed" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "resumed" in text and "reusing" in text      # the saved demonstrations, not a re-plan

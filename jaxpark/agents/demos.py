@@ -33,6 +33,7 @@ from jaxpark import geometry
 from jaxpark.agents import replay as rb
 from jaxpark.cases import Case, stack_cases, unstack_cases
 from jaxpark.env import EnvParams, _advance, _observed, reset_to, sample_lot
+from jaxpark.vehicle import Car
 
 #: Key salt of the demonstration lots (the evaluation draws from other keys).
 DEMO_SALT = 0xDE30
@@ -208,6 +209,38 @@ def build_demos(params: EnvParams, config, stored_action: Callable | None = None
     return demos, stats
 
 
+_CAR_FIELDS = ("length", "width", "wheelbase", "rear_overhang", "max_steer")
+_CASE_FIELDS = ("lot", "start", "spot", "obstacles", "obstacle_mask", "moving", "moving_mask")
+
+
+def save_demos(path, demos: Demos) -> None:
+    """Writes ``demos`` to an ``.npz`` file (so a resumed run reuses them instead of re-planning:
+    the planner's CPU-time limit makes a re-plan differ slightly on a loaded machine)."""
+    host = jax.device_get(demos)
+    arrays = {f"buffer.{k}": v for k, v in host.buffer.data.items()}
+    arrays.update({"pose": host.pose, "first": host.first, "count": host.count})
+    arrays.update({f"car.{f}": getattr(host.cases.car, f) for f in _CAR_FIELDS})
+    arrays.update({f"cases.{f}": getattr(host.cases, f) for f in _CASE_FIELDS})
+    with open(path, "wb") as f:
+        np.savez(f, **arrays)
+
+
+def load_demos(path) -> Demos:
+    """Reads a file written by :func:`save_demos`; a missing field raises ``ValueError`` naming it."""
+    with np.load(path) as z:
+        arrays = {k: jnp.asarray(z[k]) for k in z.files}
+    need = ["pose", "first", "count", *(f"car.{f}" for f in _CAR_FIELDS), *(f"cases.{f}" for f in _CASE_FIELDS)]
+    missing = [k for k in need if k not in arrays]
+    if missing or "buffer.obs" not in arrays:
+        raise ValueError(f"{path}: not a jaxpark demonstration file (missing {', '.join(missing or ['buffer.obs'])})")
+    data = {k[len("buffer."):]: v for k, v in arrays.items() if k.startswith("buffer.")}
+    rows = int(data["obs"].shape[0])
+    buffer = rb.ReplayBuffer(data=data, pos=jnp.zeros((), jnp.int32), size=jnp.asarray(rows, jnp.int32), capacity=rows)
+    car = Car(**{f: arrays[f"car.{f}"] for f in _CAR_FIELDS})
+    cases = Case(car=car, **{f: arrays[f"cases.{f}"] for f in _CASE_FIELDS})
+    return Demos(buffer=buffer, pose=arrays["pose"], cases=cases, first=arrays["first"], count=arrays["count"])
+
+
 def demo_start(demos: Demos, key, level):
     """``(case, vehicle pose f32[5])``: a random demonstration lot started ``U * level`` of the
     way back from the end of its demonstration (level 0: its last state, 1: anywhere)."""
@@ -221,4 +254,5 @@ def demo_start(demos: Demos, key, level):
 
 
 __all__ = ["plan_references", "tracker_action", "track", "demo_transitions", "Demos", "build_demos", "demo_start",
+           "save_demos", "load_demos",
            "DEMO_SALT", "DEMO_PLANNER"]

@@ -316,7 +316,7 @@ class Trainer(NamedTuple):
     train_chunk: Callable    # (TrainingState, n_iters static) -> (TrainingState, metrics)
     evaluate: Callable       # (export_params, key) -> dict of eval metrics
     iters_per_chunk: int
-    demos: Callable = lambda progress=None: (None, {})   # -> (Demos or None, stats); built once, cached
+    demos: Callable = lambda progress=None: (None, {})   # a _DemoCache: -> (Demos or None, stats)
     pretrain: Callable | None = None       # (TrainingState, n_steps static) -> (TrainingState, metrics)
 
 
@@ -412,21 +412,25 @@ def _pretrain(config: TrainConfig, algo: Algorithm, ts: TrainingState, n_steps: 
     return ts.replace(**agent, key=key), jax.tree_util.tree_map(jnp.mean, metrics)
 
 
-def _demo_builder(config: TrainConfig, algo: Algorithm, params: EnvParams):
-    """``(progress=None) -> (Demos or None, stats)``, computed on the first call and cached;
-    ``progress(done, total)`` is called after each planned lot."""
-    cache = {}
+class _DemoCache:
+    """``cache(progress=None) -> (Demos or None, stats)``: the run's demonstrations, planned on the
+    first call (``progress(done, total)`` after each lot) and kept; ``cache.put(demos, stats)``
+    installs saved ones instead (a resumed run)."""
 
-    def get(progress=None):
-        if not config.demos.enabled:
+    def __init__(self, config: TrainConfig, algo: Algorithm, params: EnvParams):
+        self.config, self.algo, self.params, self.value = config, algo, params, None
+
+    def put(self, demos, stats: dict) -> None:
+        self.value = (demos, stats)
+
+    def __call__(self, progress=None):
+        if not self.config.demos.enabled:
             return None, {}
-        if "demos" not in cache:
+        if self.value is None:
             from jaxpark.agents.demos import build_demos
-            quantize, store = algo.demo_actions(config) if algo.demo_actions else (None, None)
-            cache["demos"] = build_demos(params, config.demos, store, quantize, config.obs_dtype, progress)
-        return cache["demos"]
-
-    return get
+            quantize, store = self.algo.demo_actions(self.config) if self.algo.demo_actions else (None, None)
+            self.value = build_demos(self.params, self.config.demos, store, quantize, self.config.obs_dtype, progress)
+        return self.value
 
 
 def _init_state(config: TrainConfig, algo: Algorithm, params: EnvParams, key, demos=None) -> TrainingState:
@@ -493,7 +497,7 @@ def make_trainer(config: TrainConfig, wrap: Callable | None = None, donate: bool
     algo = get_algorithm(config.algo)
     params = make_params(config.env)
     iters = max(1, config.log_every // config.num_envs)
-    demos = _demo_builder(config, algo, params)
+    demos = _DemoCache(config, algo, params)
 
     def init(key):  # eager: a jitted init constant-folds the big zero buffer (minutes of XLA compile)
         return _init_state(config, algo, params, key, demos()[0])
@@ -516,7 +520,7 @@ def make_train(config: TrainConfig) -> Callable:
     iters = max(1, config.log_every // config.num_envs)
     n_chunks = max(1, -(-config.total_steps // (iters * config.num_envs)))
 
-    demos = _demo_builder(config, algo, params)()[0]  # host-side planning, before tracing
+    demos = _DemoCache(config, algo, params)()[0]  # host-side planning, before tracing
 
     def train(key):
         ts = _init_state(config, algo, params, key, demos)
