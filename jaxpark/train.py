@@ -104,7 +104,10 @@ def main(argv=None) -> int:
     if cfg.demos.enabled and args.resume and ckpt.latest_step() is not None and os.path.exists(demos_path):
         from jaxpark.agents.demos import load_demos
         stats_path = os.path.join(out, "demos.json")
-        stats = json.load(open(stats_path)) if os.path.exists(stats_path) else {}
+        stats = {}
+        if os.path.exists(stats_path):
+            with open(stats_path) as f:
+                stats = json.load(f)
         trainer.demos.put(load_demos(demos_path), stats)
         print(f"demonstrations: reusing {demos_path}", flush=True)
     elif cfg.demos.enabled:

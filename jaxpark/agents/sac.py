@@ -385,6 +385,11 @@ def demo_rows(config: TrainConfig) -> int:
     return int(round(config.batch_size * config.demos.batch_share)) if config.demos.enabled else 0
 
 
+def _flag_demo_rows(config: TrainConfig, batch, demo, step):
+    """``batch`` with its demonstration flags ``demo bool[B]`` and the BC weight at ``step``."""
+    return {**batch, "demo": demo, "bc_weight": bc_weight(config, step)}
+
+
 def _mixed_batch(config: TrainConfig, buffer, demos, key, step):
     """A batch of ``batch_size`` rows: :func:`demo_rows` from the demonstrations (flagged ``demo``),
     the rest from the replay buffer; without demonstrations, a plain replay batch."""
@@ -396,7 +401,7 @@ def _mixed_batch(config: TrainConfig, buffer, demos, key, step):
     demo = rb.sample(demos.buffer, k_demo, n_demo)
     batch = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b.astype(a.dtype)]), own, demo)
     flag = jnp.arange(config.batch_size) >= config.batch_size - n_demo
-    return {**batch, "demo": flag, "bc_weight": bc_weight(config, step)}
+    return _flag_demo_rows(config, batch, flag, step)
 
 
 def _pretrain(config: TrainConfig, algo: Algorithm, ts: TrainingState, n_steps: int):
@@ -404,7 +409,7 @@ def _pretrain(config: TrainConfig, algo: Algorithm, ts: TrainingState, n_steps: 
     def body(agent, key):
         k_batch, k_upd = jax.random.split(key)
         batch = rb.sample(ts.demos.buffer, k_batch, config.batch_size)
-        batch = {**batch, "demo": jnp.ones((config.batch_size,), bool), "bc_weight": bc_weight(config, 0)}
+        batch = _flag_demo_rows(config, batch, jnp.ones((config.batch_size,), bool), 0)
         return algo.update(config, agent, batch, k_upd)
 
     key, k_run = jax.random.split(ts.key)
