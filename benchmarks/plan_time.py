@@ -179,7 +179,7 @@ def run_learned(method: str, policy, params, cases: list[Case], seed: int, batch
                 runner=None) -> tuple[list[dict], dict]:
     """Times ``policy`` on each case (after one compiling call, ``compile_s``); ``runner`` is a
     :func:`jaxpark.make_rollout` of the same policy to reuse (it compiles once per shape)."""
-    runner = runner or make_rollout(params, policy.act)
+    runner = runner or make_rollout(params, policy.act, action_repeat=policy.action_repeat)
     padded = _common_capacity(cases)
     key = jax.random.key(seed)
     start = time.perf_counter()
@@ -198,7 +198,7 @@ def run_batched(params, policy, cases: list[Case], seed: int) -> dict:
     """All ``cases`` in one vmapped jitted rollout: compile, then one timed call."""
     batch = jaxpark.stack_cases(cases)
     keys = jax.random.split(jax.random.key(seed), len(cases))
-    fn = jax.jit(jax.vmap(make_rollout(params, policy.act)))
+    fn = jax.jit(jax.vmap(make_rollout(params, policy.act, action_repeat=policy.action_repeat)))
     start = time.perf_counter()
     jax.block_until_ready(fn(batch, keys))
     compile_s = time.perf_counter() - start
@@ -427,7 +427,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
                         warnings.warn(f"skipping {method} on {sc}: cannot load {policy_dir}: {e}")
                         results["skipped"][f"{method}/{sc}"] = f"cannot load {policy_dir}: {e}"
                         continue
-                    loaded[policy_dir] = (policy, params, make_rollout(params, policy.act))
+                    loaded[policy_dir] = (policy, params, make_rollout(params, policy.act, action_repeat=policy.action_repeat))
                 policy, params, runner = loaded[policy_dir]
                 log(f"{method} / {sc}: {len(groups[sc])} cases, policy {policy_dir}")
                 records, extra = run_learned(method, policy, params, groups[sc], args.seed, args.batched, runner)

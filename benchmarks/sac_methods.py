@@ -32,12 +32,14 @@ METHODS = {
     "curriculum": NO_DEMOS,
     "curriculum_gamma995": NO_DEMOS + ["gamma=0.995"],
     "curriculum_dt02": NO_DEMOS + ["env.dt=0.2", "env.max_steps=500"],
-    # The shipped method (the base configs): Hybrid A* demonstrations, BC, demo starts.
+    # The shipped method (the base configs): Hybrid A* demonstrations, BC, demo starts, two-step decisions.
     "demos": [],
     # Ablations of it.
     "demos_no_bc": ["demos.bc_weight=0.0", "demos.bc_weight_end=0.0"],
     "demos_no_starts": ["demos.starts=false"],
     "demos_no_pretrain": ["demos.pretrain_steps=0"],
+    # One decision per env step instead of the configs' two (action_repeat 2).
+    "demos_repeat1": ["action_repeat=1"],
 }
 
 

@@ -5,6 +5,8 @@
 For each config: the time to build and compile (``init`` plus the first chunk), then the steady
 rate over ``--chunks`` further chunks of ``log_every`` env steps (each chunk = collection on
 ``num_envs`` lots + ``updates_per_step`` gradient steps per collection step, one jitted scan).
+With ``action_repeat`` k a collection step is ``num_envs`` decisions of k env steps each; both
+rates are printed.
 The machine load is printed with the numbers (this machine is shared).
 """
 
@@ -18,7 +20,7 @@ import time
 
 import jax
 
-from jaxpark.agents import TrainConfig
+from jaxpark.agents import TrainConfig, steps_per_iteration
 from jaxpark.agents.sac import make_trainer
 from jaxpark.config import load_config
 
@@ -46,7 +48,8 @@ def measure(path: str, chunks: int, overrides=()) -> dict:
     iters = chunks * trainer.iters_per_chunk
     steady = dt / chunks
     return {"config": path, "num_envs": cfg.num_envs, "updates_per_step": cfg.updates_per_step, "hidden": list(cfg.hidden),
-            "env_steps_per_s": round(iters * cfg.num_envs / dt, 1), "grad_steps_per_s": round(iters * cfg.updates_per_step / dt, 1),
+            "action_repeat": cfg.action_repeat, "decisions_per_s": round(iters * cfg.num_envs / dt, 1),
+            "env_steps_per_s": round(iters * steps_per_iteration(cfg) / dt, 1), "grad_steps_per_s": round(iters * cfg.updates_per_step / dt, 1),
             "compile_s": round(init_s + max(first_s - steady, 0.0), 1), "load_avg_1min": round(os.getloadavg()[0], 2),
             "cpus": os.cpu_count()}
 

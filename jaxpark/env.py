@@ -316,6 +316,23 @@ def _advance(params: EnvParams, state: State, action) -> State:
                          done=terminated | truncated, info=info)
 
 
+def advance_held(params: EnvParams, state: State, action, repeat: int) -> State:
+    """Up to ``repeat`` (static) simulation steps of a running episode under one held ``action``,
+    stopping at the first done step; ``obs`` not yet updated. ``reward`` is the sum of the
+    rewards of the steps taken; ``info`` is that of the last one (``steps`` counts every ``dt``).
+    ``repeat=1`` is one :func:`_advance`."""
+    first = _advance(params, state, action)
+    if repeat == 1:
+        return first
+
+    def one(_, st):
+        nxt = _advance(params, st, action)
+        nxt = nxt.replace(reward=st.reward + nxt.reward)
+        return jax.tree_util.tree_map(lambda a, b: jnp.where(st.done, b, a), nxt, st)
+
+    return jax.lax.fori_loop(1, repeat, one, first)
+
+
 def step(params: EnvParams, state: State, action) -> State:
     """Advances a state by one ``dt`` under ``action`` (``f32[2]``); auto-resets a done state.
 

@@ -40,7 +40,7 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256)
     from jaxpark.trajectory import check_trajectory, make_rollout, trajectory_from_rollout
 
     params = policy.env_params()
-    runner = jax.jit(jax.vmap(make_rollout(params, policy.act)))
+    runner = jax.jit(jax.vmap(make_rollout(params, policy.act, action_repeat=policy.action_repeat)))
     keys = jax.random.split(jax.random.PRNGKey(seed), len(cases))
     per_case, compile_s, run_s = [], 0.0, 0.0
     ec = policy.env_config

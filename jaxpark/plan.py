@@ -122,7 +122,7 @@ def _learned_planner(args, cases):
     env_config = dataclasses.replace(env_config, max_obstacles=max(env_config.max_obstacles, n),
                                      max_moving=max(env_config.max_moving, m))
     params = make_params(env_config)
-    runner = make_rollout(params, policy.act)
+    runner = make_rollout(params, policy.act, action_repeat=policy.action_repeat)
     key = jax.random.PRNGKey(args.seed)
     start = time.perf_counter()
     compiled = runner.lower(cases[0].strip(), key).compile()

@@ -3,6 +3,7 @@
 >>> policy = load_policy("policies/sac_perpendicular")
 >>> env = jaxpark.make(policy.env_config.scenario, config=policy.env_config)
 >>> action = policy.act(state.obs)          # f32[..., 2], the mean action (no exploration)
+>>> policy.action_repeat                    # hold each action this many env steps (1: every step)
 
 A policy directory is written by ``python -m jaxpark.train`` (``OUT/policy``, see
 :func:`jaxpark.checkpoint.export_policy`); its ``method`` names the algorithm in the registry of
@@ -43,6 +44,12 @@ class LoadedPolicy:
         return self._act(self.params, obs)
 
     __call__ = act
+
+    @property
+    def action_repeat(self) -> int:
+        """The policy's decision interval in env steps: hold each action this many ``dt`` steps
+        (``TrainConfig.action_repeat``; pass it to :func:`jaxpark.make_rollout`)."""
+        return int(getattr(self.train_config, "action_repeat", 1))
 
     @property
     def obs_dim(self) -> int:

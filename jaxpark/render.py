@@ -614,7 +614,7 @@ def plan_cases(cases: Sequence[Case], method: str, policy_dir: str | None = None
         warnings.warn(f"{policy_dir} holds a {policy.method!r} policy, not {method!r}; drawing it as {policy.method!r}")
         method = policy.method
     params = make_params(policy.env_config)
-    runner = make_rollout(params, policy.act)
+    runner = make_rollout(params, policy.act, action_repeat=policy.action_repeat)
     padded = _common_capacity(cases)
     key = jax.random.key(key_seed)
     jax.block_until_ready(runner(padded[0].strip(), key))  # compile once

@@ -7,7 +7,9 @@ Writes into ``--out`` (default ``runs/<algo>_<scenario>``):
 - ``metrics.jsonl``: one line per evaluation (``step, wall_s, strict_success, loose_success,
   collision_rate, return, alpha, losses, ...``) on ``eval_episodes`` fixed fresh lots;
 - ``learning_curve.png``; ``checkpoints/`` (orbax, every ``checkpoint_every`` env steps, the last
-  ``keep_checkpoints`` kept); ``policy/`` (the final policy, for ``jaxpark.policies.load_policy``).
+  ``keep_checkpoints`` kept); ``policy/`` (the final policy, for ``jaxpark.policies.load_policy``);
+  ``policy_best/`` (the policy of the best evaluation so far, its score in ``policy.json`` as
+  ``eval_strict_success``: off-policy agents, DQN above all, swing between evaluations).
 
 ``--resume`` continues from the last checkpoint in ``--out``. Ctrl-C saves a checkpoint and the
 policy, then exits cleanly (a second Ctrl-C aborts at once). A NaN or infinite loss stops the run
@@ -63,9 +65,18 @@ def _plot(path, rows):
     plt.close(fig)
 
 
+def _best_eval(directory: str) -> float:
+    """The evaluation score stored with ``OUT/policy_best`` (-1 when there is none yet)."""
+    try:
+        with open(os.path.join(directory, "policy.json"), encoding="utf-8") as f:
+            return float(json.load(f)["eval_strict_success"])
+    except (OSError, KeyError, TypeError, ValueError):
+        return -1.0
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    from jaxpark.agents import TrainConfig
+    from jaxpark.agents import TrainConfig, steps_per_iteration
     from jaxpark.config import ConfigError, load_config, to_dict
 
     try:
@@ -163,7 +174,7 @@ def main(argv=None) -> int:
     old_handler = signal.signal(signal.SIGINT, on_sigint)
     wall = lambda: wall_offset + time.perf_counter() - t0
     eval_key = jax.random.PRNGKey(cfg.seed + 1_000_003)
-    chunk_steps = trainer.iters_per_chunk * cfg.num_envs
+    chunk_steps = trainer.iters_per_chunk * steps_per_iteration(cfg)
 
     def save(ts):
         if ckpt.latest_step() != int(ts.step):   # the final save may fall on a checkpoint_every step
@@ -171,9 +182,11 @@ def main(argv=None) -> int:
         with open(progress_path, "w") as f:
             json.dump({"step": int(ts.step), "wall_s": wall()}, f)
 
-    def export(ts):
-        return export_policy(os.path.join(out, "policy"), cfg.algo, cfg_dict, trainer.algo.export(ts.agent),
-                             {"step": int(ts.step), "wall_s": round(wall(), 1)})
+    def export(ts, name="policy", **extra):
+        return export_policy(os.path.join(out, name), cfg.algo, cfg_dict, trainer.algo.export(ts.agent),
+                             {"step": int(ts.step), "wall_s": round(wall(), 1), **extra})
+
+    best = {"strict": _best_eval(os.path.join(out, "policy_best")) if args.resume else -1.0}
 
     def evaluate(ts, metrics):
         ev = {k: float(v) for k, v in trainer.evaluate(trainer.algo.export(ts.agent), eval_key).items()}
@@ -188,6 +201,9 @@ def main(argv=None) -> int:
         with open(metrics_path, "a") as f:
             f.write(json.dumps(row) + "\n")
         _plot(os.path.join(out, "learning_curve.png"), rows)
+        if row["strict_success"] > best["strict"]:
+            best["strict"] = row["strict_success"]
+            export(ts, "policy_best", eval_strict_success=row["strict_success"])
         return row
 
     last_eval = int(ts.step) // cfg.eval_every
@@ -197,7 +213,6 @@ def main(argv=None) -> int:
     prev_stats = {k: float(v) for k, v in ts.stats.items()}
     status = 0
     metrics = {}
-    best = None
     try:
         while int(ts.step) < cfg.total_steps and not stop["flag"]:
             if cfg.time_limit_s > 0 and wall() >= cfg.time_limit_s:

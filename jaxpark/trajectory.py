@@ -116,17 +116,23 @@ def _jsonable(value):
 # ---------------------------------------------------------------------------------------------
 # Rollouts: any policy ``obs -> action`` driven on a case until done.
 
-def make_rollout(params: EnvParams, policy: Callable, max_steps: int | None = None) -> Callable:
+def make_rollout(params: EnvParams, policy: Callable, max_steps: int | None = None, action_repeat: int = 1) -> Callable:
     """A jitted ``(case, key) -> rows`` that drives ``policy`` (``obs f32[D] -> action f32[2]``,
     traceable) on ``case`` until the episode ends or ``max_steps`` steps, without auto-reset.
 
-    The loop is a ``lax.while_loop`` that stops at ``done``, so a short episode costs only its
-    own steps. Returns a dict of arrays: ``x, y, yaw, v, steer`` (``f32[max_steps + 1]``, the start
-    first, valid up to index ``steps``), ``success``, ``collision``, ``loose_success``, ``steps``.
-    ``jax.vmap`` over stacked cases plans a whole file in one call (the loop then runs until the
-    longest episode ends; finished lots are frozen).
+    ``action_repeat`` (static, the policy's decision interval in env steps: a policy trained with
+    ``TrainConfig.action_repeat = k``) holds each action for ``k`` steps; every ``dt`` step is
+    still recorded and checked. The loop is a ``lax.while_loop`` over decisions that stops at
+    ``done``, so a short episode costs only its own steps. Returns a dict of arrays: ``x, y, yaw,
+    v, steer`` (``f32[max_steps + 1]``, the start first, valid up to index ``steps``),
+    ``success``, ``collision``, ``loose_success``, ``steps``. ``jax.vmap`` over stacked cases
+    plans a whole file in one call (the loop then runs until the longest episode ends; finished
+    lots are frozen).
     """
     max_steps = int(params.max_steps) if max_steps is None else int(max_steps)
+    repeat = int(action_repeat)
+    if repeat < 1:
+        raise ValueError(f"action_repeat must be >= 1, got {action_repeat}")
     fields = ("x", "y", "yaw", "v", "steer")
 
     def run(case: Case, key):
@@ -139,9 +145,23 @@ def make_rollout(params: EnvParams, policy: Callable, max_steps: int | None = No
 
         def body(carry):
             state, i, rows = carry
-            nxt = _observed(params, _advance(params, state, policy(state.obs)), jax.random.fold_in(state.key, i))
-            rows = {f: rows[f].at[i + 1].set(getattr(nxt.vehicle, f)) for f in fields}
-            return nxt, i + 1, rows
+            action = policy(state.obs)
+
+            def sub(_, c):
+                st, j, rows = c
+                go = (j < max_steps) & ~st.done
+                nxt = _advance(params, st, action)
+                nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(go, a, b), nxt, st)
+                j = j + go
+                rows = {f: rows[f].at[j].set(getattr(nxt.vehicle, f)) for f in fields}
+                return nxt, j, rows
+
+            if repeat == 1:
+                nxt, j, rows = sub(0, (state, i, rows))
+            else:
+                nxt, j, rows = jax.lax.fori_loop(0, repeat, sub, (state, i, rows))
+            nxt = _observed(params, nxt, jax.random.fold_in(state.key, i))
+            return nxt, j, rows
 
         final, _, rows = jax.lax.while_loop(running, body, (state, jnp.zeros((), jnp.int32), rows))
         return {**rows, "success": final.info["success"], "collision": final.info["collision"],

@@ -46,6 +46,20 @@ def test_tracker_reaches_a_straight_target_in_one_step():
     np.testing.assert_allclose([moved.x, moved.y], target[:2], atol=1e-5)
 
 
+def test_held_tracker_action_reaches_a_straight_target_in_three_steps():
+    """Held for k = 3 steps, a constant throttle u covers 3 v dt + u a dt^2 (1 + 2 + 3) metres."""
+    vehicle = _vehicle(v=1.0)
+    c, s = math.cos(0.3), math.sin(0.3)
+    d = 3 * 1.0 * 0.1 + 0.5 * 2.0 * 0.01 * 6      # u = 0.5: 0.36 m
+    target = jnp.array([5.0 + d * c, 5.0 + d * s, 0.3, 0.0])
+    action = dm.tracker_action(CAR, vehicle, target, target, 0.1, 2.5, 2.0, repeat=3)
+    np.testing.assert_allclose(action, [0.0, 0.5], atol=1e-5)
+    moved = vehicle
+    for _ in range(3):
+        moved = bicycle_step(CAR, moved, action, 0.1, 2.5, 2.0)
+    np.testing.assert_allclose([moved.x, moved.y], target[:2], atol=1e-5)
+
+
 def test_tracker_follows_an_arc_chord_by_chord():
     """On an Euler arc the next heading is the chord direction: the tracker reproduces the very
     action that generated the reference."""
@@ -84,16 +98,24 @@ def test_tracked_hybrid_astar_plans_park_in_the_env(built):
         assert float(data["reward"][first + count - 1]) > 5.0   # the success bonus
 
 
-def test_tracker_stays_on_the_planned_path():
+@pytest.mark.parametrize("repeat,tolerance", [(1, 0.02), (2, 0.15)])
+def test_tracker_stays_on_the_planned_path(repeat, tolerance):
+    """The tracked plan parks; the decision poses stay on the reference samples they were taken
+    at: within 2 cm stepping every ``dt``; with each action held two steps within 15 cm, the
+    worst at a gear change (measured 4-13 cm there, 1-3 cm elsewhere), where a held throttle
+    cannot stop exactly on the cusp."""
     case = jaxpark.make("perpendicular", n_rays=8, grid_size=1).sample_lot(jax.random.PRNGKey(3))
     traj = plan(case, HybridAStarConfig(curvature_scale=0.9))
     assert traj.success
     ref = jnp.asarray(np.stack([traj.x, traj.y, traj.yaw, traj.steer], 1), jnp.float32)
-    rows, success = dm.track(PARAMS, case, ref, len(traj), jax.random.PRNGKey(0), len(traj) + 10)
+    rows, success = dm.track(PARAMS, case, ref, len(traj), jax.random.PRNGKey(0), len(traj) // repeat + 10,
+                             repeat=repeat)
     assert bool(success)
     n = int(jnp.sum(rows["valid"]))
-    dev = np.hypot(rows["pose"][:n, 0] - traj.x[:n], rows["pose"][:n, 1] - traj.y[:n])
-    assert dev.max() < 0.02, dev.max()
+    assert n <= len(traj) // repeat + 2
+    at = np.minimum(np.arange(n) * repeat, len(traj) - 1)
+    dev = np.hypot(rows["pose"][:n, 0] - traj.x[at], rows["pose"][:n, 1] - traj.y[at])
+    assert dev.max() < tolerance, dev.max()
 
 
 def test_save_and_load_demos_round_trip(built, tmp_path):

@@ -383,3 +383,27 @@ def test_bad_make_options_raise():
         jaxpark.make("mixed", reward={"bogus": 1.0})
     env = jaxpark.make("mixed", reward={"success": 3.0}, n_rays=32)
     assert float(env.params.reward.success) == 3.0 and env.params.n_rays == 32 and env.obs_dim == 9 + 32 + 256
+
+
+def test_advance_held_is_repeated_steps_with_summed_reward(tmp_path):
+    """``advance_held(k)`` = ``k`` single steps under the same action (rewards summed), stopping
+    at the step that ends the episode."""
+    from jaxpark.env import _advance, advance_held
+    env = jaxpark.make("perpendicular", lidar_noise=0.0, max_steps=7)
+    case = casekit.load_one(tmp_path, casekit.case_dict(moving=[]))
+    s0 = env.reset_to(case, jax.random.key(0))
+    action = jnp.array([0.4, 0.8])
+    held = jax.jit(advance_held, static_argnums=3)
+    s, total = s0, 0.0
+    for k in range(1, 4):
+        s = _advance(env.params, s, action)
+        total += float(s.reward)
+    h = held(env.params, s0, action, 3)
+    np.testing.assert_allclose([h.vehicle.x, h.vehicle.y, h.vehicle.yaw, h.vehicle.v],
+                               [s.vehicle.x, s.vehicle.y, s.vehicle.yaw, s.vehicle.v], atol=1e-6)
+    assert float(h.reward) == pytest.approx(total, abs=1e-5) and int(h.info["steps"]) == 3
+    # Truncation at max_steps = 7 falls inside the second block of 5: it stops there.
+    h = held(env.params, held(env.params, s0, action, 5), action, 5)
+    assert int(h.info["steps"]) == 7 and bool(h.done) and bool(h.info["truncated"])
+    one = held(env.params, s0, action, 1)
+    assert int(one.info["steps"]) == 1

@@ -300,7 +300,7 @@ def test_plan_cli_learned_method_with_a_stand_in_policy(tmp_path, lots, monkeypa
     from jaxpark.plan import main
 
     stand_in = types.SimpleNamespace(method="sac", env_config=jaxpark.EnvConfig(n_rays=8, grid_size=4, max_steps=15),
-                                     act=lambda obs: jnp.zeros(2, jnp.float32))
+                                     act=lambda obs: jnp.zeros(2, jnp.float32), action_repeat=2)
     monkeypatch.setattr(jaxpark.policies, "load_policy", lambda d: stand_in)
     cases_file = tmp_path / "cases.json"
     names = _tiny_case_file(cases_file, lots)
@@ -313,7 +313,7 @@ def test_plan_cli_learned_method_with_a_stand_in_policy(tmp_path, lots, monkeypa
     for rec in summary["cases"].values():
         assert SUMMARY_CASE_KEYS <= set(rec) and not rec["strict"]
         traj = jaxpark.Trajectory.load(out / rec["csv"])
-        assert len(traj) == 16  # the start + max_steps
+        assert len(traj) == 16  # the start + max_steps (two-step decisions stop at the odd 15th step)
     # An unloadable policy is a clear error, not a traceback.
     monkeypatch.setattr(jaxpark.policies, "load_policy", lambda d: (_ for _ in ()).throw(ValueError("not a policy")))
     assert main(["--method", "dqn", "--policy", str(tmp_path), "--cases", str(cases_file), "--out", str(out)]) == 2

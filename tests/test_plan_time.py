@@ -35,6 +35,7 @@ class StandInPolicy:
     def __init__(self, method):
         self.method = method
         self.env_config = jaxpark.EnvConfig(scenario="perpendicular", n_rays=8, grid_size=2, lidar_noise=0.0, max_steps=200)
+        self.action_repeat = 2
 
     def act(self, obs):
         return jnp.array([0.3, 0.5]) + 0.0 * obs[:2]

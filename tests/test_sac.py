@@ -185,3 +185,18 @@ def test_short_run_improves_return():
     ts, _ = trainer.train_chunk(ts, trainer.iters_per_chunk)
     after = float(trainer.evaluate(trainer.algo.export(ts.agent), key)["return"])
     assert after > before + 0.02, (before, after)
+
+
+def test_action_repeat_counts_env_steps_and_bad_values_raise():
+    """With ``action_repeat = 2`` a collection step is ``num_envs`` decisions of two env steps each:
+    the step counter and the chunk length count env steps, and episodes end in half the decisions."""
+    cfg = dataclasses.replace(TINY, action_repeat=2)
+    trainer = sac.make_trainer(cfg)
+    assert trainer.iters_per_chunk == 64 // (4 * 2)
+    ts = trainer.init(jax.random.PRNGKey(0))
+    ts, _ = trainer.train_chunk(ts, trainer.iters_per_chunk)
+    assert int(ts.step) == 64 and int(ts.buffer.size) == 32
+    assert np.all(np.asarray(ts.env_states.info["steps"]) % 2 == 0) or bool(jnp.any(ts.env_states.done))
+    for key, value in (("action_repeat", 0), ("num_envs", 0), ("gamma", 1.5)):
+        with pytest.raises(ValueError, match=key):
+            sac.make_trainer(dataclasses.replace(TINY, **{key: value}))

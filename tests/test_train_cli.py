@@ -31,6 +31,9 @@ def test_bad_set_key(tmp_path, capsys):
     assert train.main(["--set", "no_such_key=1", "--out", str(tmp_path)]) == 2
     assert "no_such_key" in capsys.readouterr().err
     assert train.main(["--set", "env.n_rays=many", "--out", str(tmp_path)]) == 2
+    capsys.readouterr()
+    assert train.main(["--set", "action_repeat=0", "--out", str(tmp_path)]) == 2
+    assert "action_repeat must be >= 1" in capsys.readouterr().err
 
 
 def test_not_a_policy(tmp_path):
@@ -65,6 +68,11 @@ def test_train_outputs_and_resume(run_dir, capsys):
     a = jax.jit(pol.act)(obs)
     assert a.shape == (3, 2) and np.all(np.abs(np.asarray(a)) <= 1)
     np.testing.assert_array_equal(a, pol.act(obs))           # deterministic
+    # policy_best: the policy of the best evaluation so far, with its score.
+    best = json.loads((out / "policy_best" / "policy.json").read_text())
+    assert best["eval_strict_success"] == max(r["strict_success"] for r in rows)
+    assert best["step"] == next(r["step"] for r in rows if r["strict_success"] == best["eval_strict_success"])
+    assert load_policy(out / "policy_best").obs_dim == pol.obs_dim
     capsys.readouterr()
     assert train.main(["--config", str(run_dir / "tiny.yaml"), "--out", str(out), "--resume", "--no-progress",
                        "--set", "total_steps=192"]) == 0
@@ -93,11 +101,13 @@ def test_evaluate_json(run_dir, tmp_path):
 
 
 def test_train_with_demonstrations_resumes(tmp_path, capsys):
-    """A tiny run with Hybrid A* demonstrations: planning statistics, pretraining, then a resume
-    that restores the demonstration buffer from the checkpoint."""
-    from jaxpark import train
+    """A tiny run with Hybrid A* demonstrations and two-step decisions: planning statistics,
+    pretraining, a resume that restores the demonstration buffer from the checkpoint, and an
+    exported policy that evaluates with its action repeat."""
+    from jaxpark import evaluate, train
+    from jaxpark.policies import load_policy
     cfg = tmp_path / "demo.yaml"
-    cfg.write_text(yaml.safe_dump({**TINY, "total_steps": 64, "learning_starts": 8,
+    cfg.write_text(yaml.safe_dump({**TINY, "total_steps": 64, "learning_starts": 8, "action_repeat": 2,
                                    "env": {**TINY["env"], "max_steps": 400},
                                    "demos": {"enabled": True, "n_lots": 2, "pretrain_steps": 5}}))
     out = tmp_path / "out"
@@ -111,3 +121,9 @@ def test_train_with_demonstrations_resumes(tmp_path, capsys):
                        "--set", "total_steps=128"]) == 0
     text = capsys.readouterr().out
     assert "resumed" in text and "reusing" in text      # the saved demonstrations, not a re-plan
+    policy = load_policy(out / "policy")
+    assert policy.action_repeat == 2
+    js = tmp_path / "eval.json"
+    assert evaluate.main(["--policy", str(out / "policy"), "--scenario", "perpendicular", "--episodes", "2",
+                          "--json", str(js)]) == 0
+    assert json.loads(js.read_text())["n"] == 2

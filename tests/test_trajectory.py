@@ -271,3 +271,25 @@ def test_check_rejects_a_wrong_start_and_non_finite(base_case):
     assert not chk.drivable and any("start" in p for p in chk.problems)
     tr = _traj(np.r_[4.0, np.nan, 4.0], np.full(3, 8.0), np.zeros(3))
     assert not check_trajectory(base_case, tr).ok
+
+
+def test_rollout_with_action_repeat_holds_each_decision(perp_env, base_case):
+    """``action_repeat=3``: the policy decides every third step, every step is recorded, and the
+    trajectory is the one of single steps with each action held for three of them."""
+    policy = lambda obs: jnp.stack([jnp.tanh(obs[0] + obs[1]), 0.3 + 0.0 * obs[2]])
+    tr = rollout(perp_env.params, policy, base_case, jax.random.key(0), runner=make_rollout(perp_env.params, policy, 40, action_repeat=3))
+    s = perp_env.reset_to(base_case, jax.random.key(0))
+    poses = [[float(s.vehicle.x), float(s.vehicle.y), float(s.vehicle.yaw)]]
+    action = None
+    for k in range(40):
+        if k % 3 == 0:
+            action = policy(s.obs)
+        s = perp_env.step(s, action)
+        poses.append([float(s.vehicle.x), float(s.vehicle.y), float(s.vehicle.yaw)])
+    assert len(tr) == 41
+    # Observations differ only in the LiDAR noise key, which perp_env (noise 0) does not use.
+    np.testing.assert_allclose(np.c_[tr.x, tr.y, tr.yaw], poses, atol=1e-4)
+    chk = check_trajectory(base_case, tr)
+    assert chk.drivable and chk.collision_free, chk.problems
+    with pytest.raises(ValueError, match="action_repeat"):
+        make_rollout(perp_env.params, policy, 40, action_repeat=0)

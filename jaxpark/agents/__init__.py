@@ -120,7 +120,8 @@ class TrainConfig:
     buffer_size: int = 200_000
     obs_dtype: str = "float16"          # storage dtype of observations in the buffer
     learning_starts: int = 10_000       # env steps of uniform random actions before learning
-    updates_per_step: int = 8           # gradient steps per collection step (of num_envs env steps)
+    updates_per_step: int = 8           # gradient steps per collection step (of num_envs decisions)
+    action_repeat: int = 1              # env steps each action is held: one decision every k * dt
     grad_clip: float = 10.0
     log_every: int = 16_384             # env steps per jitted chunk (progress bar granularity)
     eval_every: int = 65_536
@@ -132,6 +133,22 @@ class TrainConfig:
     curriculum: CurriculumConfig = CurriculumConfig()
     dqn: DQNConfig = DQNConfig()       # only read by algo dqn / ddqn
     demos: DemoConfig = DemoConfig()
+
+
+def steps_per_iteration(config: TrainConfig) -> int:
+    """Env steps (``dt`` each, all lots together) of one collection step: ``num_envs * action_repeat``."""
+    return config.num_envs * config.action_repeat
+
+
+def check_train_config(config: TrainConfig) -> None:
+    """Raises ``ValueError`` naming the key of an impossible :class:`TrainConfig` value."""
+    for key in ("num_envs", "batch_size", "buffer_size", "action_repeat", "log_every", "eval_every", "checkpoint_every"):
+        if getattr(config, key) < 1:
+            raise ValueError(f"{key} must be >= 1, got {getattr(config, key)}")
+    if config.updates_per_step < 0:
+        raise ValueError(f"updates_per_step must be >= 0, got {config.updates_per_step}")
+    if not 0.0 < config.gamma <= 1.0:
+        raise ValueError(f"gamma must be in (0, 1], got {config.gamma}")
 
 
 _REGISTRY: dict[str, str | Callable] = {"sac": "jaxpark.agents.sac:SAC", "dqn": "jaxpark.agents.dqn:DQN",
@@ -155,4 +172,4 @@ def get_algorithm(name: str):
     return target
 
 
-__all__ = ["TrainConfig", "CurriculumConfig", "DemoConfig", "DQNConfig", "register_algorithm", "get_algorithm"]
+__all__ = ["steps_per_iteration", "check_train_config", "TrainConfig", "CurriculumConfig", "DemoConfig", "DQNConfig", "register_algorithm", "get_algorithm"]

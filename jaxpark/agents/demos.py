@@ -8,7 +8,8 @@ A demonstration is made in three steps:
 2. :func:`track` drives each lot in the env (``jax.vmap`` over lots, ``lax.scan`` over steps)
    with a feedback tracker that, at step ``k``, picks the speed that reaches reference sample
    ``k + 1`` along the current heading and the steering that turns to its heading (plus a small
-   correction of the lateral offset). Every transition is therefore a real env transition with its
+   correction of the lateral offset); with an action repeat ``r`` it picks, every ``r`` steps,
+   the held action that reaches sample ``k + r``. Every transition is therefore a real env transition with its
    noisy observation and reward. ``quantize`` maps each action onto an action set first (DQN's grid).
 3. :func:`demo_transitions` keeps the transitions of the lots the tracker parked (strict success)
    as a flat dict of arrays, the same fields the replay buffer stores.
@@ -32,7 +33,7 @@ from flax import struct
 from jaxpark import geometry
 from jaxpark.agents import replay as rb
 from jaxpark.cases import Case, stack_cases, unstack_cases
-from jaxpark.env import EnvParams, _advance, _observed, reset_to, sample_lot
+from jaxpark.env import EnvParams, _observed, advance_held, reset_to, sample_lot
 from jaxpark.vehicle import Car
 
 #: Key salt of the demonstration lots (the evaluation draws from other keys).
@@ -96,43 +97,53 @@ def plan_references(params: EnvParams, n_lots: int, seed: int, planner_config=No
     return stack_cases(kept), np.stack(refs), np.asarray(lengths, np.int32), stats
 
 
-def tracker_action(car, vehicle, target, after, dt, max_speed, max_accel, lateral_gain: float = 0.3):
-    """The action ``f32[2]`` that drives ``vehicle`` to the reference sample ``target``
-    (``x, y, yaw, steer``) in one env step, ``after`` being the sample that follows it.
+def tracker_action(car, vehicle, target, after, dt, max_speed, max_accel, lateral_gain: float = 0.3,
+                   repeat: int = 1):
+    """The action ``f32[2]`` that, held for ``repeat`` env steps, drives ``vehicle`` to the
+    reference sample ``target`` (``x, y, yaw, steer``), ``after`` being the sample that follows it.
 
-    The env moves the car along its *old* heading, so the heading it turns to is the direction
-    of the next chord (``target -> after``: the mean of their headings), not ``target``'s own
-    heading; steering to the reference headings would drift off an arc by about one step length.
+    Throttle: the constant acceleration ``u`` that covers the distance ``D`` to ``target`` along
+    the heading in ``k = repeat`` steps, ``D = k v dt + u a_max dt^2 k (k + 1) / 2`` (the env
+    updates the speed before the position); steering: the constant curvature that turns the car
+    over the distance those ``k`` steps drive. The env moves the car along its *old* heading, so
+    the heading it turns to is the direction of the next chord (``target -> after``: the mean of
+    their headings), not ``target``'s own heading; steering to the reference headings would drift
+    off an arc by about one step length.
     """
     c, s = jnp.cos(vehicle.yaw), jnp.sin(vehicle.yaw)
     dx, dy = target[0] - vehicle.x, target[1] - vehicle.y
     along, lateral = dx * c + dy * s, -dx * s + dy * c
-    v_want = jnp.clip(along / dt, -max_speed, max_speed)
-    throttle = jnp.clip((v_want - vehicle.v) / (max_accel * dt), -1.0, 1.0)
-    v_new = jnp.clip(vehicle.v + throttle * max_accel * dt, -max_speed, max_speed)
-    step = v_new * dt
+    along = jnp.clip(along, -repeat * max_speed * dt, repeat * max_speed * dt)
+    ramp = max_accel * dt * dt * repeat * (repeat + 1) / 2
+    throttle = jnp.clip((along - repeat * vehicle.v * dt) / ramp, -1.0, 1.0)
+    speeds = jnp.clip(vehicle.v + throttle * max_accel * dt * jnp.arange(1, repeat + 1), -max_speed, max_speed)
+    travel = jnp.sum(speeds) * dt
     chord = target[2] + 0.5 * geometry.wrap_angle(after[2] - target[2])
-    turn = geometry.wrap_angle(chord - vehicle.yaw) + lateral_gain * lateral * jnp.sign(step)
-    moving = jnp.abs(step) > 1e-4
-    steer = jnp.where(moving, jnp.arctan(car.wheelbase * turn / jnp.where(moving, step, 1.0)), target[3])
+    turn = geometry.wrap_angle(chord - vehicle.yaw) + lateral_gain * lateral * jnp.sign(travel)
+    moving = jnp.abs(travel) > 1e-4
+    steer = jnp.where(moving, jnp.arctan(car.wheelbase * turn / jnp.where(moving, travel, 1.0)), target[3])
     return jnp.stack([jnp.clip(steer / car.max_steer, -1.0, 1.0), throttle])
 
 
-def track(params: EnvParams, case: Case, ref, length, key, n_steps: int, quantize: Callable | None = None):
-    """Drives one lot along its reference for ``n_steps`` env steps (stopping at done).
+def track(params: EnvParams, case: Case, ref, length, key, n_steps: int, quantize: Callable | None = None,
+          repeat: int = 1):
+    """Drives one lot along its reference for ``n_steps`` decisions of ``repeat`` env steps each
+    (stopping at done; each action is held ``repeat`` steps, as ``TrainConfig.action_repeat``).
 
-    Returns a dict of per-step arrays (``obs``, ``action``, ``reward``, ``next_obs``,
-    ``terminated``, ``valid``: the step was taken from a running state, ``pose``: the vehicle's
-    ``x, y, yaw, v, steer`` before the step) and ``success`` (strict).
+    Returns a dict of per-decision arrays (``obs``, ``action``, ``reward`` (summed over the held
+    steps), ``next_obs``, ``terminated``, ``valid``: the decision was taken from a running state,
+    ``pose``: the vehicle's ``x, y, yaw, v, steer`` before it) and ``success`` (strict).
     """
     state = reset_to(params, case, key)
 
     def body(st, k):
-        target, after = ref[jnp.minimum(k + 1, length - 1)], ref[jnp.minimum(k + 2, length - 1)]
-        action = tracker_action(st.case.car, st.vehicle, target, after, params.dt, params.max_speed, params.max_accel)
+        i = st.info["steps"]
+        target, after = ref[jnp.minimum(i + repeat, length - 1)], ref[jnp.minimum(i + repeat + 1, length - 1)]
+        action = tracker_action(st.case.car, st.vehicle, target, after, params.dt, params.max_speed, params.max_accel,
+                                repeat=repeat)
         if quantize is not None:
             action = quantize(action)
-        nxt = _observed(params, _advance(params, st, action), jax.random.fold_in(st.key, k))
+        nxt = _observed(params, advance_held(params, st, action, repeat), jax.random.fold_in(st.key, k))
         running = ~st.done
         v = st.vehicle
         row = {"obs": st.obs, "action": action, "reward": nxt.reward, "next_obs": nxt.obs,
@@ -146,7 +157,7 @@ def track(params: EnvParams, case: Case, ref, length, key, n_steps: int, quantiz
 
 
 def demo_transitions(params: EnvParams, n_lots: int, seed: int, planner_config=None, max_steps: int = 600,
-                     quantize: Callable | None = None, progress: Callable | None = None):
+                     quantize: Callable | None = None, progress: Callable | None = None, repeat: int = 1):
     """Demonstration transitions of the parked lots: ``(data, lots, stats)``.
 
     ``data`` maps ``obs f32[M, D]``, ``action f32[M, 2]``, ``reward f32[M]``, ``next_obs``,
@@ -155,9 +166,9 @@ def demo_transitions(params: EnvParams, n_lots: int, seed: int, planner_config=N
     that the tracker parked; ``stats`` adds the tracking success to the planning statistics.
     """
     cases, refs, lengths, stats = plan_references(params, n_lots, seed, planner_config, max_steps, progress)
-    n_steps = int(lengths.max()) + 20
+    n_steps = -(-(int(lengths.max()) + 20) // repeat)
     keys = jax.random.split(jax.random.PRNGKey(seed + 1), len(lengths))
-    run = jax.jit(jax.vmap(lambda c, r, l, k: track(params, c, r, l, k, n_steps, quantize)))
+    run = jax.jit(jax.vmap(lambda c, r, l, k: track(params, c, r, l, k, n_steps, quantize, repeat)))
     rows, success = jax.device_get(run(cases, jnp.asarray(refs), jnp.asarray(lengths), keys))
     keep = rows["valid"] & success[:, None]
     data = {k: v[keep] for k, v in rows.items()}
@@ -185,8 +196,9 @@ class Demos:
 
 
 def build_demos(params: EnvParams, config, stored_action: Callable | None = None, quantize: Callable | None = None,
-                obs_dtype="float16", progress: Callable | None = None):
-    """A :class:`Demos` for ``config`` (a :class:`~jaxpark.agents.DemoConfig`) and its statistics.
+                obs_dtype="float16", progress: Callable | None = None, repeat: int = 1):
+    """A :class:`Demos` for ``config`` (a :class:`~jaxpark.agents.DemoConfig`) and its statistics,
+    tracked with each action held ``repeat`` env steps (the agent's ``action_repeat``).
 
     ``quantize`` maps a tracker action onto the agent's action set before it is applied;
     ``stored_action`` maps the applied action to what the buffer stores (DQN: a grid index).
@@ -195,7 +207,7 @@ def build_demos(params: EnvParams, config, stored_action: Callable | None = None
 
     planner = HybridAStarConfig(curvature_scale=config.curvature_scale)
     data, lots, stats = demo_transitions(params, config.n_lots, config.seed, planner, config.max_plan_steps,
-                                         quantize, progress)
+                                         quantize, progress, repeat)
     action = data["action"] if stored_action is None else np.asarray(stored_action(jnp.asarray(data["action"])))
     rows = {"obs": data["obs"], "action": action, "reward": data["reward"], "next_obs": data["next_obs"],
             "terminated": data["terminated"], "valid": data["valid"]}

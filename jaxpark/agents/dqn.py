@@ -22,7 +22,7 @@ Exploration. epsilon-greedy: with probability ``eps`` a uniform random index, ot
 not the env-step count, so the agent keeps a gradient-step counter (``opt_states["grad_steps"]``,
 checkpointed with the rest); since every collection step after ``learning_starts`` makes exactly
 ``updates_per_step`` gradient steps on ``num_envs`` env steps, the env steps since learning began
-are ``grad_steps // updates_per_step * num_envs`` exactly.
+are ``grad_steps // updates_per_step * num_envs * action_repeat`` exactly.
 
 Learning. One gradient step on a batch ``(s, a, r, s', terminated, valid)``::
 
@@ -46,7 +46,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from jaxpark.agents import DQNConfig, TrainConfig
+from jaxpark.agents import DQNConfig, TrainConfig, steps_per_iteration
 from jaxpark.agents.networks import MLP
 from jaxpark.agents.sac import ACTION_DIM, Algorithm
 
@@ -115,7 +115,7 @@ def epsilon(dqn: DQNConfig, steps):
 
 def learning_env_steps(config: TrainConfig, grad_steps):
     """Env steps since learning began, from the gradient-step counter (see the module docstring)."""
-    return (grad_steps // max(config.updates_per_step, 1)) * config.num_envs
+    return (grad_steps // max(config.updates_per_step, 1)) * steps_per_iteration(config)
 
 
 # ---------------------------------------------------------------------------------------------

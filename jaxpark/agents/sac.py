@@ -47,10 +47,10 @@ import optax
 from flax import struct
 
 from jaxpark import geometry
-from jaxpark.agents import TrainConfig, get_algorithm
+from jaxpark.agents import TrainConfig, check_train_config, get_algorithm, steps_per_iteration
 from jaxpark.agents import replay as rb
 from jaxpark.agents.networks import Actor, Critics, deterministic_action, squash_sample
-from jaxpark.env import EnvParams, State, _advance, _first_state, _observed, make_params, sample_lot
+from jaxpark.env import EnvParams, State, _first_state, _observed, advance_held, make_params, sample_lot
 from jaxpark.env import step as env_step
 
 ACTION_DIM = 2
@@ -261,17 +261,25 @@ def curriculum_case(case, key, level, cur, demos=None):
 
 def training_step(params: EnvParams, config: TrainConfig, state: State, action, level, demos=None):
     """``jaxpark.step`` with the curriculum's starts for the lots that reset; ``(state, used_walk)``.
-    ``demos`` (a :class:`~jaxpark.agents.demos.Demos`) makes the starts demonstration states."""
+    ``demos`` (a :class:`~jaxpark.agents.demos.Demos`) makes the starts demonstration states.
+    A running lot holds ``action`` for ``config.action_repeat`` env steps (:func:`~jaxpark.env.advance_held`:
+    the rewards summed, stopping at done)."""
     cur = config.curriculum
-    if not cur.enabled:
+    repeat = config.action_repeat
+    if not cur.enabled and repeat == 1:
         return env_step(params, state, action), jnp.zeros((), bool)
     key, k_lot, k_obs, k_cur = jax.random.split(state.key, 4)
+    if not cur.enabled:
+        fresh = _first_state(params, sample_lot(params, k_lot, state.case.capacity), key)
+        running = advance_held(params, state, action, repeat).replace(key=key)
+        chosen = jax.tree_util.tree_map(lambda a, b: jnp.where(state.done, a, b), fresh, running)
+        return _observed(params, chosen, k_obs), jnp.zeros((), bool)
     use_demos = demos if config.demos.starts else None
     case, used_walk, speed_steer = curriculum_case(sample_lot(params, k_lot, state.case.capacity), k_cur, level,
                                                    cur, use_demos)
     fresh = _first_state(params, case, key)
     fresh = fresh.replace(vehicle=fresh.vehicle.replace(v=speed_steer[0], steer=speed_steer[1]))
-    running = _advance(params, state, action).replace(key=key)
+    running = advance_held(params, state, action, repeat).replace(key=key)
     chosen = jax.tree_util.tree_map(lambda a, b: jnp.where(state.done, a, b), fresh, running)
     return _observed(params, chosen, k_obs), used_walk & state.done
 
@@ -368,7 +376,7 @@ def _iteration(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: Trai
     skip = lambda agent, key, batches: (agent, jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes))
     agent, metrics = jax.lax.cond(learning, updates, skip, ts.agent, k_upd, batches)
     metrics = {**metrics, "learning": learning.astype(jnp.float32)}
-    ts = ts.replace(**agent, env_states=nxt, buffer=buffer, step=ts.step + states.obs.shape[0], key=key,
+    ts = ts.replace(**agent, env_states=nxt, buffer=buffer, step=ts.step + states.obs.shape[0] * config.action_repeat, key=key,
                     episode_return=ep_return, episode_walk=ep_walk, level=level, walk_ema=walk_ema, stats=stats)
     return ts, metrics
 
@@ -434,7 +442,8 @@ class _DemoCache:
         if self.value is None:
             from jaxpark.agents.demos import build_demos
             quantize, store = self.algo.demo_actions(self.config) if self.algo.demo_actions else (None, None)
-            self.value = build_demos(self.params, self.config.demos, store, quantize, self.config.obs_dtype, progress)
+            self.value = build_demos(self.params, self.config.demos, store, quantize, self.config.obs_dtype, progress,
+                                     self.config.action_repeat)
         return self.value
 
 
@@ -470,6 +479,7 @@ def make_eval(config: TrainConfig, algo: Algorithm, params: EnvParams, n_episode
     """``(export_params, key) -> metrics``: deterministic policy on ``n_episodes`` fresh random lots
     (the scenario's own starts, no curriculum), each run to its end."""
     policy = algo.policy(config)
+    repeat = config.action_repeat
     from jaxpark.env import reset
 
     def evaluate(export_params, key):
@@ -478,13 +488,15 @@ def make_eval(config: TrainConfig, algo: Algorithm, params: EnvParams, n_episode
         def body(carry, _):
             st, ended, ret = carry
             action = policy(export_params, st.obs)
-            nxt = jax.vmap(lambda s, a: _observed(params, _advance(params, s, a), jax.random.fold_in(s.key, s.info["steps"])))(st, action)
+            nxt = jax.vmap(lambda s, a: _observed(params, advance_held(params, s, a, repeat),
+                                                  jax.random.fold_in(s.key, s.info["steps"])))(st, action)
             nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(ended.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), st, nxt)
             ret = ret + jnp.where(ended, 0.0, nxt.reward)
             return (nxt, ended | nxt.done, ret), None
 
         init = (states, jnp.zeros((n_episodes,), bool), jnp.zeros((n_episodes,)))
-        (final, _, ret), _ = jax.lax.scan(body, init, None, length=int(params.max_steps))
+        n_decisions = -(-int(params.max_steps) // repeat)
+        (final, _, ret), _ = jax.lax.scan(body, init, None, length=n_decisions)
         info = final.info
         f = lambda x: jnp.mean(x.astype(jnp.float32))
         return {"strict_success": f(info["success"]), "loose_success": f(info["loose_success"]),
@@ -499,9 +511,10 @@ def make_trainer(config: TrainConfig, wrap: Callable | None = None, donate: bool
     ``train_chunk(state, n_iters)`` runs ``n_iters`` iterations; it donates ``state`` (pass
     ``donate=False`` to keep using it). ``wrap`` is applied to the chunk function before
     ``jax.jit`` (tests pass ``chex.assert_max_traces``)."""
+    check_train_config(config)
     algo = get_algorithm(config.algo)
     params = make_params(config.env)
-    iters = max(1, config.log_every // config.num_envs)
+    iters = max(1, config.log_every // steps_per_iteration(config))
     demos = _DemoCache(config, algo, params)
 
     def init(key):  # eager: a jitted init constant-folds the big zero buffer (minutes of XLA compile)
@@ -520,10 +533,11 @@ def make_trainer(config: TrainConfig, wrap: Callable | None = None, donate: bool
 def make_train(config: TrainConfig) -> Callable:
     """``train(key) -> (TrainingState, metrics per chunk)``: the whole run as one pure function
     (``jax.jit(make_train(cfg))(key)``, or ``jax.vmap`` over keys for several seeds)."""
+    check_train_config(config)
     algo = get_algorithm(config.algo)
     params = make_params(config.env)
-    iters = max(1, config.log_every // config.num_envs)
-    n_chunks = max(1, -(-config.total_steps // (iters * config.num_envs)))
+    iters = max(1, config.log_every // steps_per_iteration(config))
+    n_chunks = max(1, -(-config.total_steps // (iters * steps_per_iteration(config))))
 
     demos = _DemoCache(config, algo, params)()[0]  # host-side planning, before tracing
 
