@@ -26,8 +26,9 @@ obs_dtype: float16              # halves the buffer; observations are O(1) numbe
 learning_starts: 2000
 updates_per_step: 4             # 4 gradient steps per 32 decisions
 # One decision every 2 env steps (0.2 s), as in the SAC configs. Measured on perpendicular:
-# DQN 56.5 % and DDQN 71.7 % strict on 1000 fresh lots after 29 min with action_repeat 2,
-# against 42.6 % and 23.2 % after 15 min with action_repeat 1 (all runs beside a second training).
+# DQN 75.6 % (6.29 M env steps, 14.5 min) and DDQN 71.7 % (8.50 M, 29 min) strict on 1000 fresh
+# lots with action_repeat 2, against 42.6 % and 23.2 % after 15 min with action_repeat 1 (all
+# runs beside a second training).
 action_repeat: 2
 grad_clip: 10.0
 log_every: 16384

@@ -5,11 +5,11 @@
 algo: sac
 seed: 0
 # The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
-# whichever comes first, total_steps or time_limit_s (below). Alone on the 2 cores a
-# perpendicular run makes ~2 500 env steps/s (~310 gradient steps/s); beside another training ~1 500.
-# The shipped policy policies/sac_parallel is this config's run: 2048000 env steps in 1503 s here
+# whichever comes first, total_steps or time_limit_s (below). Beside another training on the 2
+# cores a perpendicular run makes ~2 700 env steps/s (two per decision, ~170 gradient steps/s).
+# The shipped policy policies/sac_parallel is this config's run: 5111808 env steps in 1564 s here
 # (another training shared the 2 cores); total_steps makes the run reproducible by step count.
-total_steps: 2048000
+total_steps: 5111808
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -27,15 +27,21 @@ obs_dtype: float16              # halves the buffer; observations are O(1) numbe
 # With demonstrations the pretrained actor explores from the start; 2000 random steps only
 # seed the buffer (10000 without them).
 learning_starts: 2000
-updates_per_step: 4             # 4 gradient steps per 32 env steps (replay ratio 1/8)
+updates_per_step: 4             # 4 gradient steps per 32 decisions
+# One decision every 2 env steps (0.2 s), each action held for both: the same gradient steps
+# cover twice the driving, and an episode is half as many decisions for gamma to bridge.
+# Measured on perpendicular, sharing the 2 cores with a second training: 87.3 % strict on 1000
+# fresh lots after 15 min (2.13 M env steps) with action_repeat 2; with action_repeat 1, 84 %
+# (64-lot evaluation) after 23 min (1.84 M env steps), and 86.0 % after 13.7 min alone.
+action_repeat: 2
 grad_clip: 10.0
 log_every: 16384
 eval_every: 131072
 eval_episodes: 64
 checkpoint_every: 262144
 keep_checkpoints: 2
-# Wall-clock cap (demonstration planning and compile included) inside the 30-minute budget.
-time_limit_s: 1500
+# Wall-clock cap (demonstration planning and compile included): 26 min, inside the 30-minute budget.
+time_limit_s: 1560
 env:
   scenario: parallel
   # 32 LiDAR rays and no occupancy grid (grid_size 1): the observation shrinks from 329 to 42
