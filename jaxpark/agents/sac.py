@@ -51,7 +51,6 @@ from jaxpark.agents import TrainConfig, check_train_config, get_algorithm, steps
 from jaxpark.agents import replay as rb
 from jaxpark.agents.networks import Actor, Critics, deterministic_action, squash_sample
 from jaxpark.env import EnvParams, State, _first_state, _observed, advance_held, make_params, sample_lot
-from jaxpark.env import step as env_step
 
 ACTION_DIM = 2
 
@@ -265,21 +264,17 @@ def training_step(params: EnvParams, config: TrainConfig, state: State, action, 
     A running lot holds ``action`` for ``config.action_repeat`` env steps (:func:`~jaxpark.env.advance_held`:
     the rewards summed, stopping at done)."""
     cur = config.curriculum
-    repeat = config.action_repeat
-    if not cur.enabled and repeat == 1:
-        return env_step(params, state, action), jnp.zeros((), bool)
-    key, k_lot, k_obs, k_cur = jax.random.split(state.key, 4)
-    if not cur.enabled:
-        fresh = _first_state(params, sample_lot(params, k_lot, state.case.capacity), key)
-        running = advance_held(params, state, action, repeat).replace(key=key)
-        chosen = jax.tree_util.tree_map(lambda a, b: jnp.where(state.done, a, b), fresh, running)
-        return _observed(params, chosen, k_obs), jnp.zeros((), bool)
-    use_demos = demos if config.demos.starts else None
-    case, used_walk, speed_steer = curriculum_case(sample_lot(params, k_lot, state.case.capacity), k_cur, level,
-                                                   cur, use_demos)
+    capacity = state.case.capacity
+    if cur.enabled:
+        key, k_lot, k_obs, k_cur = jax.random.split(state.key, 4)
+        use_demos = demos if config.demos.starts else None
+        case, used_walk, speed_steer = curriculum_case(sample_lot(params, k_lot, capacity), k_cur, level, cur, use_demos)
+    else:  # the key stream of jaxpark.step
+        key, k_lot, k_obs = jax.random.split(state.key, 3)
+        case, used_walk, speed_steer = sample_lot(params, k_lot, capacity), jnp.zeros((), bool), jnp.zeros((2,), jnp.float32)
     fresh = _first_state(params, case, key)
     fresh = fresh.replace(vehicle=fresh.vehicle.replace(v=speed_steer[0], steer=speed_steer[1]))
-    running = advance_held(params, state, action, repeat).replace(key=key)
+    running = advance_held(params, state, action, config.action_repeat).replace(key=key)
     chosen = jax.tree_util.tree_map(lambda a, b: jnp.where(state.done, a, b), fresh, running)
     return _observed(params, chosen, k_obs), used_walk & state.done
 
