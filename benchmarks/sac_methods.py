@@ -40,6 +40,10 @@ METHODS = {
     "demos_no_pretrain": ["demos.pretrain_steps=0"],
     # One decision per env step instead of the configs' two (action_repeat 2).
     "demos_repeat1": ["action_repeat=1"],
+    # The LiDAR safety shield (jaxpark.shield) on or off, whichever the base config does not use
+    # (configs/sac_mixed.yaml has it on).
+    "demos_shield": ["env.shield=true", "env.reward.shield=0.1"],
+    "demos_no_shield": ["env.shield=false", "env.reward.shield=0.0"],
 }
 
 

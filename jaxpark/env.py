@@ -29,7 +29,13 @@ Termination: ``terminated`` on strict success or collision, ``truncated`` when `
 and returns the first state of a **freshly sampled** lot (reward 0, not done): transitions out of
 a done state are resets, not experience. ``info`` holds ``success`` (strict), ``loose_success``,
 ``collision``, ``terminated``, ``truncated``, ``steps``, ``lidar`` (metres), ``nan_actions``,
-``dist`` (m) and ``yaw_error`` (rad).
+``dist`` (m), ``yaw_error`` (rad) and ``shielded`` (the safety shield braked the last decision).
+
+Safety shield (``EnvConfig.shield``, off by default): before each decision :func:`decide` may
+replace the throttle by a brake when the action would drive the footprint within
+``shield_margin`` of a LiDAR return (:mod:`jaxpark.shield`); ``reward.shield`` is charged for
+each such decision. Every path that drives the car (``step``, :func:`advance_held`, the trainers,
+:func:`jaxpark.trajectory.make_rollout`) goes through it.
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ from flax import struct
 
 from jaxpark import geometry, scenarios, sensors
 from jaxpark.cases import Case, pad_case
+from jaxpark.shield import shield_action
 from jaxpark.vehicle import Car, VehicleState, bicycle_step, car_preset, sanitize_action
 
 OBS_HEAD = 9
@@ -60,6 +67,7 @@ class RewardConfig:
     progress: float = 1.0
     heading_progress: float = 0.5
     success: float = 10.0
+    shield: float = 0.0          # per decision the safety shield brakes (EnvConfig.shield)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,6 +95,9 @@ class EnvConfig:
     strict_speed: float = 0.2            # m/s
     loose_distance: float = 0.5          # m
     loose_yaw_deg: float = 10.0
+    shield: bool = False                 # LiDAR safety shield (jaxpark.shield): brake before a hit
+    shield_margin: float = 0.03          # m, clearance the shield keeps to LiDAR returns
+    shield_gap: float = 0.25             # share of the angle between rays a return also covers
     reward: RewardConfig = RewardConfig()
 
 
@@ -99,6 +110,7 @@ class RewardWeights:
     progress: jnp.ndarray
     heading_progress: jnp.ndarray
     success: jnp.ndarray
+    shield: jnp.ndarray
 
 
 @struct.dataclass
@@ -118,6 +130,8 @@ class EnvParams:
     strict_speed: jnp.ndarray
     loose_distance: jnp.ndarray
     loose_yaw: jnp.ndarray
+    shield_margin: jnp.ndarray
+    shield_gap: jnp.ndarray
     reward: RewardWeights
     bank: Case | None = None
     scenario: str = struct.field(pytree_node=False, default="perpendicular")
@@ -125,6 +139,7 @@ class EnvParams:
     grid_size: int = struct.field(pytree_node=False, default=16)
     max_obstacles: int = struct.field(pytree_node=False, default=12)
     max_moving: int = struct.field(pytree_node=False, default=0)
+    shield: bool = struct.field(pytree_node=False, default=False)
 
     @property
     def obs_dim(self) -> int:
@@ -143,8 +158,10 @@ def make_params(config: EnvConfig) -> EnvParams:
     for key in ("max_steps", "n_rays", "grid_size"):
         if getattr(config, key) < 1:
             raise ValueError(f"env config {key} must be at least 1, got {getattr(config, key)}")
-    if not (math.isfinite(config.lidar_noise) and config.lidar_noise >= 0):
-        raise ValueError(f"env config lidar_noise must be >= 0, got {config.lidar_noise}")
+    for key in ("lidar_noise", "shield_margin", "shield_gap"):
+        value = getattr(config, key)
+        if not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"env config {key} must be >= 0, got {value}")
     own_static, own_moving = scenarios.CAPACITY[config.scenario]
     f = lambda v: jnp.asarray(v, jnp.float32)
     params = EnvParams(
@@ -154,9 +171,10 @@ def make_params(config: EnvConfig) -> EnvParams:
         lidar_noise=f(config.lidar_noise), grid_cell=f(config.grid_cell),
         strict_yaw=f(math.radians(config.strict_yaw_deg)), strict_speed=f(config.strict_speed),
         loose_distance=f(config.loose_distance), loose_yaw=f(math.radians(config.loose_yaw_deg)),
-        reward=RewardWeights(**{k: f(v) for k, v in dataclasses.asdict(config.reward).items()}),
+        shield_margin=f(config.shield_margin), shield_gap=f(config.shield_gap), reward=RewardWeights(**{k: f(v) for k, v in dataclasses.asdict(config.reward).items()}),
         scenario=config.scenario, n_rays=config.n_rays, grid_size=config.grid_size,
-        max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving))
+        max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving),
+        shield=bool(config.shield))
     if config.lot_bank < 0:
         raise ValueError(f"env config lot_bank must be >= 0, got {config.lot_bank}")
     if config.lot_bank:
@@ -252,7 +270,7 @@ def _first_state(params: EnvParams, case: Case, key) -> State:
     info = {"success": false, "loose_success": false, "collision": false, "terminated": false,
             "truncated": false, "steps": jnp.zeros((), jnp.int32),
             "lidar": jnp.zeros((params.n_rays,), jnp.float32), "nan_actions": jnp.zeros((), jnp.int32),
-            "dist": dist, "yaw_error": yaw_error}
+            "dist": dist, "yaw_error": yaw_error, "shielded": false}
     return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
                  reward=zero, done=false, key=key, info=info)
 
@@ -311,26 +329,43 @@ def _advance(params: EnvParams, state: State, action) -> State:
     info = {"success": strict, "loose_success": loose, "collision": collision, "terminated": terminated,
             "truncated": truncated, "steps": steps, "lidar": state.info["lidar"],
             "nan_actions": state.info["nan_actions"] + had_nan.astype(jnp.int32), "dist": dist,
-            "yaw_error": yaw_error}
+            "yaw_error": yaw_error, "shielded": state.info["shielded"]}
     return state.replace(vehicle=vehicle, moving=moving, reward=reward.astype(jnp.float32),
                          done=terminated | truncated, info=info)
 
 
+def decide(params: EnvParams, state: State, action, repeat: int = 1):
+    """``(action, shielded)``: the action the car drives for the next ``repeat`` steps. With
+    ``params.shield`` the safety shield (:mod:`jaxpark.shield`) may replace its throttle by a
+    brake, judging from the speed and the LiDAR ranges of ``state``; otherwise it is ``action``."""
+    if not params.shield:
+        return action, jnp.zeros((), bool)
+    return shield_action(state.case.car, state.vehicle.v, state.info["lidar"], action,
+                         lidar_range=params.lidar_range, max_speed=params.max_speed, max_accel=params.max_accel,
+                         dt=params.dt, margin=params.shield_margin, gap=params.shield_gap, repeat=repeat)
+
+
+def _with_decision(params: EnvParams, state: State, shielded) -> State:
+    """``state`` after a decision: ``info["shielded"]`` set, the shield's penalty in the reward."""
+    reward = state.reward - params.reward.shield * shielded
+    return state.replace(reward=reward.astype(jnp.float32), info={**state.info, "shielded": shielded})
+
+
 def advance_held(params: EnvParams, state: State, action, repeat: int) -> State:
-    """Up to ``repeat`` (static) simulation steps of a running episode under one held ``action``,
-    stopping at the first done step; ``obs`` not yet updated. ``reward`` is the sum of the
-    rewards of the steps taken; ``info`` is that of the last one (``steps`` counts every ``dt``).
-    ``repeat=1`` is one :func:`_advance`."""
+    """Up to ``repeat`` (static) simulation steps of a running episode under one held ``action``
+    (after the shield's :func:`decide`), stopping at the first done step; ``obs`` not yet updated.
+    ``reward`` is the sum of the rewards of the steps taken; ``info`` is that of the last one
+    (``steps`` counts every ``dt``). ``repeat=1`` is one :func:`_advance`."""
+    action, shielded = decide(params, state, action, repeat)
     first = _advance(params, state, action)
-    if repeat == 1:
-        return first
+    if repeat > 1:
+        def one(_, st):
+            nxt = _advance(params, st, action)
+            nxt = nxt.replace(reward=st.reward + nxt.reward)
+            return jax.tree_util.tree_map(lambda a, b: jnp.where(st.done, b, a), nxt, st)
 
-    def one(_, st):
-        nxt = _advance(params, st, action)
-        nxt = nxt.replace(reward=st.reward + nxt.reward)
-        return jax.tree_util.tree_map(lambda a, b: jnp.where(st.done, b, a), nxt, st)
-
-    return jax.lax.fori_loop(1, repeat, one, first)
+        first = jax.lax.fori_loop(1, repeat, one, first)
+    return _with_decision(params, first, shielded)
 
 
 def step(params: EnvParams, state: State, action) -> State:
@@ -342,7 +377,7 @@ def step(params: EnvParams, state: State, action) -> State:
     """
     key, k_lot, k_obs = jax.random.split(state.key, 3)
     fresh = _first_state(params, sample_lot(params, k_lot, state.case.capacity), key)
-    running = _advance(params, state, action).replace(key=key)
+    running = advance_held(params, state, action, 1).replace(key=key)
     chosen = jax.tree_util.tree_map(lambda a, b: jnp.where(state.done, a, b), fresh, running)
     return _observed(params, chosen, k_obs)
 

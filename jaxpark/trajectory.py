@@ -22,7 +22,7 @@ import numpy as np
 
 from jaxpark import geometry
 from jaxpark.cases import Case
-from jaxpark.env import EnvParams, _advance, _observed, move_obstacles, reset_to
+from jaxpark.env import EnvParams, _advance, _observed, decide, move_obstacles, reset_to
 
 COLUMNS = ("t", "x", "y", "yaw", "v", "steer")
 #: Rounding allowance (m and rad) of the drivability checks: float32 poses in a 20 m lot.
@@ -145,7 +145,7 @@ def make_rollout(params: EnvParams, policy: Callable, max_steps: int | None = No
 
         def body(carry):
             state, i, rows = carry
-            action = policy(state.obs)
+            action, _ = decide(params, state, policy(state.obs), repeat)
 
             def sub(_, c):
                 st, j, rows = c

@@ -1,0 +1,109 @@
+"""A LiDAR safety shield: brakes when a commanded action would drive the car into a LiDAR return.
+
+Automated-parking systems run an emergency-braking layer under the planner; this is that layer
+for any policy, as a pure function of what the car itself knows: its signed speed and the
+(noisy) LiDAR ranges of the latest observation. Nothing here reads the obstacle list.
+
+The check, once per decision (an action held for ``repeat`` steps of ``dt``):
+
+1. The commanded steering angle is applied at once and held (:func:`jaxpark.vehicle.bicycle_step`),
+   so the rear axle follows one circular arc of curvature ``tan(steer) / wheelbase``. Along it the
+   car covers the signed distances of the ``repeat`` held steps, then the distance of a full
+   brake from the speed it has reached (``v**2 / (2 max_accel)``).
+2. The footprint, inflated by ``margin``, is placed at ``n_samples`` arc positions spanning that
+   motion, and each LiDAR return (rays shorter than ``lidar_range``) is measured against it.
+3. A return that the motion brings within ``margin`` of the footprint *and* nearer than it is
+   now triggers the shield; the throttle is then replaced by the one that brakes to a stop
+   fastest (the steering is kept). Returns the car is already close to but not approaching,
+   such as neighbours beside a bay, never trigger it, so the car can still park between them.
+
+The ranges are measured from the footprint centre, ray ``i`` at ``yaw + 2 pi i / n_rays``
+(:mod:`jaxpark.sensors`). Rays fan out, so an obstacle thinner than the gap between two rays can
+slip through; the shield is a safety net, not a guarantee, and the simulator's collision check
+(and :func:`jaxpark.trajectory.check_trajectory`) stay the judges of every trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+
+from jaxpark.sensors import ray_angles
+from jaxpark.vehicle import Car, sanitize_action
+
+#: Footprint positions checked along the predicted arc (spacing ~0.15 m at full speed).
+N_SAMPLES = 16
+
+
+def _arc_poses(curvature, s):
+    """Rear-axle poses ``(x, y, yaw)`` after signed arc length ``s`` (m) from the origin heading
+    along +x, on a circle of signed ``curvature`` (1/m); exact also for curvature 0."""
+    theta = curvature * s
+    x = s * jnp.sinc(theta / jnp.pi)
+    y = s * 0.5 * theta * jnp.sinc(theta / (2.0 * jnp.pi)) ** 2
+    return x, y, theta
+
+
+def _box_distance(px, py, half_length, half_width):
+    """Signed distance (m) of points from an axis-aligned box centred at the origin (< 0 inside)."""
+    dx, dy = jnp.abs(px) - half_length, jnp.abs(py) - half_width
+    outside = jnp.hypot(jnp.maximum(dx, 0.0), jnp.maximum(dy, 0.0))
+    return outside + jnp.minimum(jnp.maximum(dx, dy), 0.0)
+
+
+def predicted_travel(v, throttle, max_speed, max_accel, dt, repeat: int):
+    """Signed distances (m) covered after each of the ``repeat`` held steps and after the brake
+    that follows, ``f32[repeat + 1]``, and the speed reached at the end of the held steps."""
+    travelled, distances = jnp.zeros_like(v), []
+    for _ in range(repeat):
+        v = jnp.clip(v + throttle * max_accel * dt, -max_speed, max_speed)
+        travelled = travelled + v * dt
+        distances.append(travelled)
+    distances.append(travelled + jnp.sign(v) * v * v / (2.0 * max_accel))
+    return jnp.stack(distances), v
+
+
+def brake_throttle(v, max_accel, dt):
+    """The throttle in [-1, 1] that brings signed speed ``v`` to 0 fastest (exactly 0 when it can)."""
+    return jnp.clip(-v / (max_accel * dt), -1.0, 1.0)
+
+
+def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_accel, dt, margin,
+                  gap=0.0, repeat: int = 1):
+    """``(action, triggered)``: ``action`` (``f32[2]``) with its throttle replaced by a
+    full brake when holding it for ``repeat`` steps and then braking would bring a LiDAR return
+    ``ranges`` (``f32[n_rays]``, metres from the footprint centre) within its reach of the
+    footprint and nearer than it is now. A return at range ``r`` reaches ``margin + gap * r *
+    sin(pi / n_rays)`` (m): ``gap = 1`` covers the whole angle to the neighbouring rays, where a
+    thin obstacle could hide; ``gap = 0`` trusts the returns as points. ``v`` is the signed speed (m/s). The prediction uses the
+    sanitised action; the returned one keeps any NaN steering for the simulator to count."""
+    action = jnp.asarray(action, jnp.float32)
+    clean, _ = sanitize_action(action)
+    n_rays = ranges.shape[-1]
+    angles = ray_angles(n_rays)
+    seen = ranges < lidar_range - 1e-3
+    # Returns in the rear-axle frame of the current pose.
+    offset = car.length * 0.5 - car.rear_overhang
+    px = ranges * jnp.cos(angles) + offset
+    py = ranges * jnp.sin(angles)
+
+    distances, _ = predicted_travel(v, clean[1], max_speed, max_accel, dt, repeat)
+    low = jnp.minimum(jnp.min(distances), 0.0)
+    high = jnp.maximum(jnp.max(distances), 0.0)
+    s = low + (high - low) * jnp.linspace(0.0, 1.0, N_SAMPLES)
+    curvature = jnp.tan(clean[0] * car.max_steer) / car.wheelbase
+    x, y, yaw = _arc_poses(curvature, s)
+    c, si = jnp.cos(yaw), jnp.sin(yaw)
+    cx, cy = x + offset * c, y + offset * si                 # footprint centres, [S]
+    rx, ry = px[None, :] - cx[:, None], py[None, :] - cy[:, None]
+    local_x = rx * c[:, None] + ry * si[:, None]
+    local_y = -rx * si[:, None] + ry * c[:, None]
+    along = _box_distance(local_x, local_y, 0.5 * car.length, 0.5 * car.width)     # [S, R]
+    now = _box_distance(px - offset, py, 0.5 * car.length, 0.5 * car.width)         # [R]
+    closest = jnp.min(along, axis=0)
+    # A return stands for the surface around it, up to half the angle to the next ray.
+    reach = margin + ranges * (gap * math.sin(math.pi / n_rays))
+    triggered = jnp.any(seen & (closest < reach) & (closest < now - 1e-3))
+    braked = action.at[1].set(brake_throttle(v, max_accel, dt))
+    return jnp.where(triggered, braked, action), triggered

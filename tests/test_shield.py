@@ -1,0 +1,165 @@
+"""The LiDAR safety shield (jaxpark.shield) and its wiring into the env and rollouts."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import casekit
+import jaxpark
+from jaxpark import shield
+from jaxpark.trajectory import make_rollout
+from jaxpark.vehicle import VehicleState, bicycle_step, car_preset
+
+CAR = car_preset("default")
+LIMITS = dict(lidar_range=10.0, max_speed=2.5, max_accel=2.0, dt=0.1)
+
+
+def test_arc_poses_match_the_bicycle_model():
+    """The closed-form arc is where the rear axle goes under a held steering angle (the model's
+    Euler steps converge to it; 1 ms steps here)."""
+    for steer in (0.0, 0.3, -0.45):
+        for v in (1.5, -1.0):
+            st = VehicleState(*(jnp.float32(0.0),) * 5)
+            st = st.replace(v=jnp.float32(v))
+            action = jnp.array([steer / float(CAR.max_steer), 0.0])
+            s = 0.0
+            for _ in range(400):
+                st = bicycle_step(CAR, st, action, 0.001, 2.5, 2.0)
+                s += v * 0.001
+            x, y, yaw = shield._arc_poses(math.tan(steer) / float(CAR.wheelbase), jnp.float32(s))
+            np.testing.assert_allclose([x, y, yaw], [st.x, st.y, st.yaw], atol=3e-4)
+
+
+def test_predicted_travel_is_the_held_steps_then_a_full_brake():
+    dist, v_end = shield.predicted_travel(jnp.float32(1.0), 1.0, 2.5, 2.0, 0.1, repeat=2)
+    # speeds 1.2 then 1.4 m/s over 0.1 s each, then 1.4**2 / (2 * 2) m of braking
+    np.testing.assert_allclose(dist, [0.12, 0.26, 0.26 + 1.4 ** 2 / 4.0], atol=1e-6)
+    assert float(v_end) == pytest.approx(1.4)
+    dist, _ = shield.predicted_travel(jnp.float32(-2.5), -1.0, 2.5, 2.0, 0.1, repeat=1)   # clipped at -2.5
+    np.testing.assert_allclose(dist, [-0.25, -0.25 - 2.5 ** 2 / 4.0], atol=1e-6)
+    assert float(shield.brake_throttle(jnp.float32(0.1), 2.0, 0.1)) == pytest.approx(-0.5)
+    assert float(shield.brake_throttle(jnp.float32(-2.0), 2.0, 0.1)) == 1.0
+
+
+def _ranges_with(n_rays, ray, distance):
+    """All rays free (10 m) but ``ray``, which returns at ``distance`` metres."""
+    return jnp.full((n_rays,), 10.0).at[ray].set(distance)
+
+
+def test_brakes_before_a_return_ahead_and_lets_the_car_back_away():
+    half = 0.5 * float(CAR.length)
+    ahead = _ranges_with(32, 0, half + 1.0)              # an obstacle 1 m in front of the bumper
+    go = jnp.array([0.0, 1.0])
+    out, hit = shield.shield_action(CAR, jnp.float32(2.0), ahead, go, margin=0.03, **LIMITS)
+    assert bool(hit) and float(out[0]) == 0.0 and float(out[1]) == -1.0      # 2 m/s needs 1 m to stop
+    out, hit = shield.shield_action(CAR, jnp.float32(0.5), ahead, go, margin=0.03, **LIMITS)
+    assert not bool(hit) and np.allclose(out, go)                             # slow enough to stop in time
+    back = jnp.array([0.3, -1.0])
+    out, hit = shield.shield_action(CAR, jnp.float32(-1.0), ahead, back, margin=0.03, **LIMITS)
+    assert not bool(hit) and np.allclose(out, back)                           # backing away from it is fine
+    # Standing 0.1 m in front of something behind: two steps of full reverse (0.06 m) and the
+    # brake from 0.4 m/s (0.04 m) would touch it, so the throttle becomes 0; one step would not.
+    behind = _ranges_with(32, 16, half + 0.1)
+    reverse = jnp.array([0.0, -1.0])
+    out, hit = shield.shield_action(CAR, jnp.float32(0.0), behind, reverse, margin=0.03, repeat=2, **LIMITS)
+    assert bool(hit) and float(out[1]) == 0.0
+    _, hit = shield.shield_action(CAR, jnp.float32(0.0), behind, reverse, margin=0.03, repeat=1, **LIMITS)
+    assert not bool(hit)
+    free = jnp.full((32,), 10.0)
+    _, hit = shield.shield_action(CAR, jnp.float32(2.5), free, go, margin=0.03, **LIMITS)
+    assert not bool(hit)                                                      # nothing seen, nothing to do
+
+
+def test_a_close_neighbour_beside_the_car_does_not_block_driving_along_it():
+    """Parking between neighbours: a return 5 cm beside the door stays 5 cm away when the car
+    drives straight, so the shield lets it; steering into it is braked."""
+    side = _ranges_with(32, 8, 0.5 * float(CAR.width) + 0.05)                 # ray 8 points left
+    out, hit = shield.shield_action(CAR, jnp.float32(1.0), side, jnp.array([0.0, 0.5]), margin=0.03, **LIMITS)
+    assert not bool(hit) and float(out[1]) == 0.5
+    _, hit = shield.shield_action(CAR, jnp.float32(1.0), side, jnp.array([1.0, 0.5]), margin=0.03, **LIMITS)
+    assert bool(hit)
+    # a NaN steering survives for the simulator to count (braked or not)
+    out, _ = shield.shield_action(CAR, jnp.float32(2.0), _ranges_with(32, 0, 2.8), jnp.array([jnp.nan, 1.0]),
+                                  margin=0.03, **LIMITS)
+    assert math.isnan(float(out[0])) and float(out[1]) == -1.0
+
+
+def test_gap_widens_each_return_by_the_angle_to_its_neighbours():
+    """A return ahead, 0.12 m beside the path a straight drive sweeps (ray 2, range 2.44 m):
+    missed as a point, caught when it covers the half-angle to the next rays (2.44 m x
+    sin(pi / 32) = 0.24 m)."""
+    n = 32
+    r = (0.5 * float(CAR.width) + 0.12) / math.sin(2 * 2 * math.pi / n)
+    ranges = _ranges_with(n, 2, r)
+    kw = dict(margin=0.0, **LIMITS)
+    _, hit = shield.shield_action(CAR, jnp.float32(2.0), ranges, jnp.array([0.0, 0.0]), gap=0.0, **kw)
+    assert not bool(hit)
+    _, hit = shield.shield_action(CAR, jnp.float32(2.0), ranges, jnp.array([0.0, 0.0]), gap=1.0, **kw)
+    assert bool(hit)
+
+
+def _toward_wall_case():
+    """Straight ahead from (4, 8) a box whose face is at x = 9 (as in test_env)."""
+    return casekit.case_dict(name="wall", obstacles=[{"x": 9.5, "y": 8.0, "yaw": 0.0, "length": 1.0, "width": 1.0}],
+                             moving=[])
+
+
+def test_env_with_shield_stops_short_of_a_box_it_would_hit(tmp_path):
+    case = casekit.load_one(tmp_path, _toward_wall_case())
+    full = jnp.array([0.0, 1.0])
+    for on in (False, True):
+        env = jaxpark.make("perpendicular", lidar_noise=0.0, shield=on, reward={"shield": 0.5})
+        s = env.reset_to(case, jax.random.key(0))
+        step = jax.jit(env.step)
+        shielded = 0
+        for _ in range(80):
+            s = step(s, full)
+            shielded += int(s.info["shielded"])
+            if bool(s.done):
+                break
+        if on:
+            assert not bool(s.info["collision"]) and not bool(s.done) and shielded > 0
+            front = float(CAR.footprint(s.vehicle.x, s.vehicle.y, s.vehicle.yaw)[0]) + 0.5 * float(CAR.length)
+            assert 8.8 < front < 9.0 and abs(float(s.vehicle.v)) < 0.25          # stopped just short
+        else:
+            assert bool(s.info["collision"]) and shielded == 0
+
+
+def test_shield_penalty_is_charged_once_per_braked_decision(tmp_path):
+    from jaxpark.env import advance_held
+    case = casekit.load_one(tmp_path, _toward_wall_case())
+    full = jnp.array([0.0, 1.0])
+    on = jaxpark.make("perpendicular", lidar_noise=0.0, shield=True, reward={"shield": 0.5})
+    off = jaxpark.make("perpendicular", lidar_noise=0.0)
+    s = off.reset_to(case, jax.random.key(0))
+    for _ in range(8):                          # 1.6 m/s, 1.26 m from the box: it cannot take 2 more
+        s = off.step(s, full)                   # full-throttle steps and still stop in time
+    held = advance_held(on.params, s, full, 2)
+    assert bool(held.info["shielded"])
+    # the same braked action without the shield: the rewards differ by exactly the penalty
+    braked = jnp.array([0.0, float(shield.brake_throttle(s.vehicle.v, 2.0, 0.1))])
+    plain = advance_held(off.params, s, braked, 2)
+    assert float(held.reward) == pytest.approx(float(plain.reward) - 0.5, abs=1e-5)
+    np.testing.assert_allclose(float(held.vehicle.v), float(plain.vehicle.v), atol=1e-6)
+
+
+def test_rollout_drives_through_the_shield_like_the_env(tmp_path):
+    """make_rollout with action_repeat 2 brakes where advance_held does, step for step."""
+    from jaxpark.env import _observed, advance_held
+    case = casekit.load_one(tmp_path, _toward_wall_case())
+    env = jaxpark.make("perpendicular", lidar_noise=0.0, shield=True, max_steps=60)
+    rows = make_rollout(env.params, lambda obs: jnp.array([0.0, 1.0]), action_repeat=2)(case, jax.random.key(3))
+    assert not bool(rows["collision"]) and int(rows["steps"]) == 60
+    s = env.reset_to(case, jax.random.key(3))
+    for i in range(30):
+        s = _observed(env.params, advance_held(env.params, s, jnp.array([0.0, 1.0]), 2), jax.random.fold_in(s.key, i))
+        np.testing.assert_allclose(float(rows["x"][2 * (i + 1)]), float(s.vehicle.x), atol=1e-5)
+
+
+def test_bad_shield_options_raise():
+    for bad in (dict(shield_margin=-0.1), dict(shield_gap=-1.0), dict(shield_margin=float("nan"))):
+        with pytest.raises(ValueError, match="shield_"):
+            jaxpark.make("mixed", shield=True, **bad)
