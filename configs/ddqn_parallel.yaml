@@ -5,9 +5,9 @@ algo: ddqn
 seed: 0
 # The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
 # whichever comes first, total_steps or time_limit_s (below).
-# The shipped policy policies/ddqn_parallel is this config's run: 3014656 env steps in 814 s here
+# The shipped policy policies/ddqn_parallel is this config's run: 13434880 env steps in 1744 s here
 # (another training shared the 2 cores); total_steps makes the run reproducible by step count.
-total_steps: 3014656
+total_steps: 13434880
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -24,16 +24,20 @@ buffer_size: 300000
 obs_dtype: float16              # halves the buffer; observations are O(1) numbers
 # With demonstrations the pretrained Q net acts from the start; 2000 random steps seed the buffer.
 learning_starts: 2000
-updates_per_step: 4             # 4 gradient steps per 32 env steps (replay ratio 1/8)
+updates_per_step: 4             # 4 gradient steps per 32 decisions
+# One decision every 2 env steps (0.2 s), as in the SAC configs. Measured on perpendicular:
+# DQN 75.6 % (6.29 M env steps, 14.5 min) and DDQN 71.7 % (8.50 M, 29 min) strict on 1000 fresh
+# lots with action_repeat 2, against 42.6 % and 23.2 % after 15 min with action_repeat 1 (all
+# runs beside a second training).
+action_repeat: 2
 grad_clip: 10.0
 log_every: 16384
 eval_every: 131072
 eval_episodes: 64
 checkpoint_every: 262144
 keep_checkpoints: 2
-# Wall-clock cap (demonstration planning and compile included): 15 minutes, half of the 30-minute
-# budget, so that all six DQN / DDQN policies could be trained in one working session.
-time_limit_s: 900
+# Wall-clock cap (demonstration planning and compile included): 29 min, inside the 30-minute budget.
+time_limit_s: 1740
 env:
   scenario: parallel
   # 32 LiDAR rays and no occupancy grid (grid_size 1): the observation shrinks from 329 to 42
@@ -81,7 +85,7 @@ dqn:
   eps_end: 0.02
   eps_decay_steps: 300000       # env steps after learning_starts
   eps_schedule: linear
-  target_update: hard           # copy every target_period gradient steps (8000 env steps here)
+  target_update: hard           # copy every target_period gradient steps (16000 env steps here)
   target_period: 1000
   loss: huber
   huber_delta: 1.0
