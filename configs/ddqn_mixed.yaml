@@ -5,9 +5,9 @@ algo: ddqn
 seed: 0
 # The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
 # whichever comes first, total_steps or time_limit_s (below).
-# The shipped policy policies/ddqn_mixed is this config's run: 8634368 env steps in 1202 s here
+# The shipped policy policies/ddqn_mixed is this config's run: 9781248 env steps in 1743 s here
 # (another training shared the 2 cores); total_steps makes the run reproducible by step count.
-total_steps: 8634368
+total_steps: 9781248
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -36,14 +36,22 @@ eval_every: 131072
 eval_episodes: 64
 checkpoint_every: 262144
 keep_checkpoints: 2
-# Wall-clock cap (demonstration planning and compile included): 20 min, inside the 30-minute budget.
-time_limit_s: 1200
+# Wall-clock cap (demonstration planning and compile included): 29 min, inside the 30-minute budget.
+time_limit_s: 1740
 env:
   scenario: mixed
   # 32 LiDAR rays and no occupancy grid (grid_size 1): the observation shrinks from 329 to 42
   # numbers; the rays already see every box, and the first layer was a third of the compute.
   n_rays: 32
   grid_size: 1
+  # The LiDAR safety shield (jaxpark/shield.py): a decision whose sweep (the held action, then a
+  # full brake) would run into a LiDAR return is braked instead, and reward.shield = 0.1 is
+  # charged for it. Half the failures without it were collisions, most with pillars and cones.
+  # Measured (runs beside a second training, 1000 fresh lots): DDQN 32.6 % strict without it
+  # (8.63 M env steps, 20 min), 41.8 % with it (9.78 M, 29 min).
+  shield: true
+  reward:
+    shield: 0.1
 demos:
   # Hybrid A* demonstrations, as for SAC (see configs/sac_perpendicular.yaml): 1000 lots planned
   # and tracked with actions snapped to the grid below, 5000 pretraining steps, a quarter of

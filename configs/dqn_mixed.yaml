@@ -5,9 +5,10 @@ algo: dqn
 seed: 0
 # The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
 # whichever comes first, total_steps or time_limit_s (below).
-# The shipped policy policies/dqn_mixed is this config's run: 12943360 env steps in 1743 s here
-# (another training shared the 2 cores); total_steps makes the run reproducible by step count.
-total_steps: 12943360
+# The shipped policy policies/dqn_mixed is this config's run up to its best 64-lot evaluation:
+# 9306112 env steps in 1717 s here (the 29-minute run went on to 9.47 M env steps, 41.5 %
+# strict; another training shared the 2 cores). total_steps makes it reproducible by step count.
+total_steps: 9306112
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -44,6 +45,14 @@ env:
   # numbers; the rays already see every box, and the first layer was a third of the compute.
   n_rays: 32
   grid_size: 1
+  # The LiDAR safety shield (jaxpark/shield.py): a decision whose sweep (the held action, then a
+  # full brake) would run into a LiDAR return is braked instead, and reward.shield = 0.1 is
+  # charged for it. Half the failures without it were collisions, most with pillars and cones.
+  # Measured (29-minute runs beside a second training, 1000 fresh lots): DQN 33.9 % strict
+  # without it (12.94 M env steps), 41.5 % with it (9.47 M), 44.6 % at its best evaluation (9.31 M).
+  shield: true
+  reward:
+    shield: 0.1
 demos:
   # Hybrid A* demonstrations, as for SAC (see configs/sac_perpendicular.yaml): 1000 lots planned
   # and tracked with actions snapped to the grid below, 5000 pretraining steps, a quarter of

@@ -7,9 +7,10 @@ seed: 0
 # The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
 # whichever comes first, total_steps or time_limit_s (below). Beside another training on the 2
 # cores a perpendicular run makes ~2 700 env steps/s (two per decision, ~170 gradient steps/s).
-# The shipped policy policies/sac_mixed is this config's run: 4440064 env steps in 1744 s here
-# (another training shared the 2 cores); total_steps makes the run reproducible by step count.
-total_steps: 4440064
+# The shipped policy policies/sac_mixed is this config's run up to its best 64-lot evaluation:
+# 2883584 env steps in 1521 s here (the 29-minute run went on to 3.33 M env steps, 45.9 %
+# strict; another training shared the 2 cores). total_steps makes it reproducible by step count.
+total_steps: 2883584
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -48,6 +49,14 @@ env:
   # numbers; the rays already see every box, and the first layer was a third of the compute.
   n_rays: 32
   grid_size: 1
+  # The LiDAR safety shield (jaxpark/shield.py): a decision whose sweep (the held action, then a
+  # full brake) would run into a LiDAR return is braked instead, and reward.shield = 0.1 is
+  # charged for it. Half the failures without it were collisions, most with pillars and cones.
+  # Measured (29-minute runs beside a second training, 1000 fresh lots): 38.4 % strict without
+  # it (4.44 M env steps), 45.9 % with it (3.33 M) and 49.9 % at its best evaluation (2.88 M).
+  shield: true
+  reward:
+    shield: 0.1
 demos:
   # Hybrid A* demonstrations (jaxpark/agents/demos.py), the method that made SAC park: 1000
   # training lots planned (~20 s) and tracked in the env; 5000 pretraining gradient steps on

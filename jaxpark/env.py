@@ -32,8 +32,9 @@ a done state are resets, not experience. ``info`` holds ``success`` (strict), ``
 ``dist`` (m), ``yaw_error`` (rad) and ``shielded`` (the safety shield braked the last decision).
 
 Safety shield (``EnvConfig.shield``, off by default): before each decision :func:`decide` may
-replace the throttle by a brake when the action would drive the footprint within
-``shield_margin`` of a LiDAR return (:mod:`jaxpark.shield`); ``reward.shield`` is charged for
+replace the throttle by a brake when the action would drive the footprint within reach of a
+LiDAR return (``shield_margin`` plus ``shield_gap`` of the angle between rays; see
+:mod:`jaxpark.shield`); ``reward.shield`` is charged for
 each such decision. Every path that drives the car (``step``, :func:`advance_held`, the trainers,
 :func:`jaxpark.trajectory.make_rollout`) goes through it.
 """
@@ -171,7 +172,8 @@ def make_params(config: EnvConfig) -> EnvParams:
         lidar_noise=f(config.lidar_noise), grid_cell=f(config.grid_cell),
         strict_yaw=f(math.radians(config.strict_yaw_deg)), strict_speed=f(config.strict_speed),
         loose_distance=f(config.loose_distance), loose_yaw=f(math.radians(config.loose_yaw_deg)),
-        shield_margin=f(config.shield_margin), shield_gap=f(config.shield_gap), reward=RewardWeights(**{k: f(v) for k, v in dataclasses.asdict(config.reward).items()}),
+        shield_margin=f(config.shield_margin), shield_gap=f(config.shield_gap),
+        reward=RewardWeights(**{k: f(v) for k, v in dataclasses.asdict(config.reward).items()}),
         scenario=config.scenario, n_rays=config.n_rays, grid_size=config.grid_size,
         max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving),
         shield=bool(config.shield))

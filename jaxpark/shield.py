@@ -10,12 +10,13 @@ The check, once per decision (an action held for ``repeat`` steps of ``dt``):
    so the rear axle follows one circular arc of curvature ``tan(steer) / wheelbase``. Along it the
    car covers the signed distances of the ``repeat`` held steps, then the distance of a full
    brake from the speed it has reached (``v**2 / (2 max_accel)``).
-2. The footprint, inflated by ``margin``, is placed at ``n_samples`` arc positions spanning that
-   motion, and each LiDAR return (rays shorter than ``lidar_range``) is measured against it.
-3. A return that the motion brings within ``margin`` of the footprint *and* nearer than it is
-   now triggers the shield; the throttle is then replaced by the one that brakes to a stop
-   fastest (the steering is kept). Returns the car is already close to but not approaching,
-   such as neighbours beside a bay, never trigger it, so the car can still park between them.
+2. The footprint is placed at ``N_SAMPLES`` arc positions spanning that motion, and the distance
+   of each LiDAR return (rays shorter than ``lidar_range``) to it is measured.
+3. A return that the motion brings within reach of the footprint (``margin`` plus a share
+   ``gap`` of the angle to the neighbouring rays) *and* nearer than it is now triggers the
+   shield; the throttle is then replaced by the one that brakes to a stop fastest (the steering
+   is kept). Returns the car is already close to but not approaching, such as neighbours beside
+   a bay, never trigger it, so the car can still park between them.
 
 The ranges are measured from the footprint centre, ray ``i`` at ``yaw + 2 pi i / n_rays``
 (:mod:`jaxpark.sensors`). Rays fan out, so an obstacle thinner than the gap between two rays can
@@ -71,13 +72,15 @@ def brake_throttle(v, max_accel, dt):
 
 def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_accel, dt, margin,
                   gap=0.0, repeat: int = 1):
-    """``(action, triggered)``: ``action`` (``f32[2]``) with its throttle replaced by a
-    full brake when holding it for ``repeat`` steps and then braking would bring a LiDAR return
+    """``(action, triggered)``: ``action`` (``f32[2]``) with its throttle replaced by a full
+    brake when holding it for ``repeat`` steps and then braking would bring a LiDAR return of
     ``ranges`` (``f32[n_rays]``, metres from the footprint centre) within its reach of the
-    footprint and nearer than it is now. A return at range ``r`` reaches ``margin + gap * r *
-    sin(pi / n_rays)`` (m): ``gap = 1`` covers the whole angle to the neighbouring rays, where a
-    thin obstacle could hide; ``gap = 0`` trusts the returns as points. ``v`` is the signed speed (m/s). The prediction uses the
-    sanitised action; the returned one keeps any NaN steering for the simulator to count."""
+    footprint, and nearer than it is now. ``v`` is the signed speed (m/s).
+
+    A return at range ``r`` reaches ``margin + gap * r * sin(pi / n_rays)`` metres: ``gap = 1``
+    covers half the angle to each neighbouring ray, where a thin obstacle could hide; ``gap = 0``
+    trusts the returns as points. The prediction uses the sanitised action; the returned one
+    keeps any NaN steering for the simulator to count."""
     action = jnp.asarray(action, jnp.float32)
     clean, _ = sanitize_action(action)
     n_rays = ranges.shape[-1]

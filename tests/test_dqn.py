@@ -204,7 +204,7 @@ def test_tiny_train_run_compiles_once_and_learns_counters(tmp_path):
 
     cfg = TrainConfig(algo="ddqn", num_envs=4, hidden=(8,), batch_size=8, buffer_size=256, learning_starts=8,
                       updates_per_step=2, log_every=16, eval_episodes=2,
-                      env=EnvConfig(scenario="parallel", n_rays=4, grid_size=1, max_steps=12),
+                      env=EnvConfig(scenario="parallel", n_rays=4, grid_size=1, max_steps=12, shield=True),
                       curriculum=CurriculumConfig(enabled=False),   # the curriculum path is SAC's test; compile less
                       dqn=DQNConfig(eps_decay_steps=64))
     trainer = make_trainer(cfg)
@@ -220,6 +220,7 @@ def test_tiny_train_run_compiles_once_and_learns_counters(tmp_path):
     # Export and reload as a shipped policy.
     path = export_policy(str(tmp_path / "policy"), cfg.algo, to_dict(cfg), trainer.algo.export(ts.agent))
     policy = load_policy(path)
+    assert policy.env_config.shield and policy.env_params().shield      # the shield travels with the policy
     act = policy.act(jnp.zeros((3, policy.obs_dim)))
     assert act.shape == (3, 2)
     grid = {tuple(r) for r in np.asarray(D.action_grid(cfg.dqn)).tolist()}
