@@ -49,7 +49,7 @@ class LoadedPolicy:
     def action_repeat(self) -> int:
         """The policy's decision interval in env steps: hold each action this many ``dt`` steps
         (``TrainConfig.action_repeat``; pass it to :func:`jaxpark.make_rollout`)."""
-        return int(getattr(self.train_config, "action_repeat", 1))
+        return int(self.train_config.action_repeat)
 
     @property
     def obs_dim(self) -> int:

@@ -371,7 +371,7 @@ def _iteration(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: Trai
     skip = lambda agent, key, batches: (agent, jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes))
     agent, metrics = jax.lax.cond(learning, updates, skip, ts.agent, k_upd, batches)
     metrics = {**metrics, "learning": learning.astype(jnp.float32)}
-    ts = ts.replace(**agent, env_states=nxt, buffer=buffer, step=ts.step + states.obs.shape[0] * config.action_repeat, key=key,
+    ts = ts.replace(**agent, env_states=nxt, buffer=buffer, step=ts.step + steps_per_iteration(config), key=key,
                     episode_return=ep_return, episode_walk=ep_walk, level=level, walk_ema=walk_ema, stats=stats)
     return ts, metrics
 
