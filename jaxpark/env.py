@@ -35,7 +35,9 @@ Safety shield (``EnvConfig.shield``, off by default): before each decision :func
 replace the throttle by a brake when the action would drive the footprint within reach of a
 LiDAR return (``shield_margin`` plus ``shield_gap`` of the angle between rays; see
 :mod:`jaxpark.shield`); ``reward.shield`` is charged for
-each such decision. Every path that drives the car (``step``, :func:`advance_held`, the trainers,
+each such decision. With ``shield_rays`` a multiple of ``n_rays`` the LiDAR casts that many rays,
+the shield checks all of them (``info["lidar"]``) and the observation keeps every
+``shield_rays / n_rays``-th, the same ``n_rays`` directions as without it. Every path that drives the car (``step``, :func:`advance_held`, the trainers,
 :func:`jaxpark.trajectory.make_rollout`) goes through it.
 """
 
@@ -99,6 +101,8 @@ class EnvConfig:
     shield: bool = False                 # LiDAR safety shield (jaxpark.shield): brake before a hit
     shield_margin: float = 0.03          # m, clearance the shield keeps to LiDAR returns
     shield_gap: float = 0.25             # share of the angle between rays a return also covers
+    shield_rays: int = 0                 # > n_rays: the LiDAR casts this many rays for the shield,
+                                         # the observation keeps every (shield_rays / n_rays)-th
     reward: RewardConfig = RewardConfig()
 
 
@@ -141,6 +145,7 @@ class EnvParams:
     max_obstacles: int = struct.field(pytree_node=False, default=12)
     max_moving: int = struct.field(pytree_node=False, default=0)
     shield: bool = struct.field(pytree_node=False, default=False)
+    scan_rays: int = struct.field(pytree_node=False, default=64)
 
     @property
     def obs_dim(self) -> int:
@@ -163,6 +168,10 @@ def make_params(config: EnvConfig) -> EnvParams:
         value = getattr(config, key)
         if not (math.isfinite(value) and value >= 0):
             raise ValueError(f"env config {key} must be >= 0, got {value}")
+    if config.shield_rays < 0 or (config.shield_rays > config.n_rays and config.shield_rays % config.n_rays):
+        raise ValueError(f"env config shield_rays must be 0 or a multiple of n_rays ({config.n_rays}), "
+                         f"got {config.shield_rays}")
+    scan_rays = max(config.n_rays, config.shield_rays) if config.shield else config.n_rays
     own_static, own_moving = scenarios.CAPACITY[config.scenario]
     f = lambda v: jnp.asarray(v, jnp.float32)
     params = EnvParams(
@@ -176,7 +185,7 @@ def make_params(config: EnvConfig) -> EnvParams:
         reward=RewardWeights(**{k: f(v) for k, v in dataclasses.asdict(config.reward).items()}),
         scenario=config.scenario, n_rays=config.n_rays, grid_size=config.grid_size,
         max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving),
-        shield=bool(config.shield))
+        shield=bool(config.shield), scan_rays=scan_rays)
     if config.lot_bank < 0:
         raise ValueError(f"env config lot_bank must be >= 0, got {config.lot_bank}")
     if config.lot_bank:
@@ -244,12 +253,13 @@ def move_obstacles(moving, lot, dt):
 
 
 def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key):
-    """The observation vector (see the module docstring) and the LiDAR ranges in metres."""
+    """The observation vector (see the module docstring) and the LiDAR ranges in metres,
+    ``f32[params.scan_rays]`` (the observation keeps ``n_rays`` of them, evenly spaced)."""
     car, spot = case.car, case.spot
     foot = car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
     boxes = jnp.concatenate([case.obstacles, moving[:, :5]])
     mask = jnp.concatenate([case.obstacle_mask, case.moving_mask])
-    ranges, grid = sensors.sense(foot[0], foot[1], vehicle.yaw, boxes, mask, case.lot, params.n_rays,
+    ranges, grid = sensors.sense(foot[0], foot[1], vehicle.yaw, boxes, mask, case.lot, params.scan_rays,
                                  params.lidar_range, params.lidar_noise, params.grid_size, params.grid_cell, key)
     tx, ty = car.rear_axle_from_center(spot[0], spot[1], spot[2])
     c, s = jnp.cos(vehicle.yaw), jnp.sin(vehicle.yaw)
@@ -259,7 +269,8 @@ def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key):
         (dx * c + dy * s) / 10.0, (-dx * s + dy * c) / 10.0, jnp.cos(yaw_error), jnp.sin(yaw_error),
         vehicle.v / params.max_speed, vehicle.steer / car.max_steer, dist / 10.0,
         spot[3] / car.length, spot[4] / car.width])
-    return jnp.concatenate([head, ranges / params.lidar_range, grid.reshape(-1)]), ranges
+    seen = ranges[::params.scan_rays // params.n_rays]
+    return jnp.concatenate([head, seen / params.lidar_range, grid.reshape(-1)]), ranges
 
 
 def _first_state(params: EnvParams, case: Case, key) -> State:
@@ -271,7 +282,7 @@ def _first_state(params: EnvParams, case: Case, key) -> State:
     false = jnp.zeros((), bool)
     info = {"success": false, "loose_success": false, "collision": false, "terminated": false,
             "truncated": false, "steps": jnp.zeros((), jnp.int32),
-            "lidar": jnp.zeros((params.n_rays,), jnp.float32), "nan_actions": jnp.zeros((), jnp.int32),
+            "lidar": jnp.zeros((params.scan_rays,), jnp.float32), "nan_actions": jnp.zeros((), jnp.int32),
             "dist": dist, "yaw_error": yaw_error, "shielded": false}
     return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
                  reward=zero, done=false, key=key, info=info)
@@ -338,13 +349,16 @@ def _advance(params: EnvParams, state: State, action) -> State:
 
 def decide(params: EnvParams, state: State, action, repeat: int = 1):
     """``(action, shielded)``: the action the car drives for the next ``repeat`` steps. With
-    ``params.shield`` the safety shield (:mod:`jaxpark.shield`) may replace its throttle by a
-    brake, judging from the speed and the LiDAR ranges of ``state``; otherwise it is ``action``."""
+    ``params.shield`` the safety shield (:mod:`jaxpark.shield`) may replace it by a brake (on
+    the commanded steering if braking along it is clear, else on the current one), judging from
+    the speed, steering and LiDAR ranges of ``state``; otherwise it is ``action``."""
     if not params.shield:
         return action, jnp.zeros((), bool)
-    return shield_action(state.case.car, state.vehicle.v, state.info["lidar"], action,
+    car = state.case.car
+    return shield_action(car, state.vehicle.v, state.info["lidar"], action,
                          lidar_range=params.lidar_range, max_speed=params.max_speed, max_accel=params.max_accel,
-                         dt=params.dt, margin=params.shield_margin, gap=params.shield_gap, repeat=repeat)
+                         dt=params.dt, margin=params.shield_margin, gap=params.shield_gap, repeat=repeat,
+                         steer=state.vehicle.steer / car.max_steer)
 
 
 def _with_decision(params: EnvParams, state: State, shielded) -> State:

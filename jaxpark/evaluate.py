@@ -6,7 +6,9 @@ the stacked cases). With ``--cases`` each trajectory is verified by ``jaxpark.ch
 ``strict``; with ``--scenario`` the simulator's own success flags are used (add ``--check`` to
 verify those trajectories too). The JSON (DESIGN.md §7) holds ``n, strict_success,
 loose_success, collision_rate, timeout_rate, mean_steps, per_case[{name, strict, loose,
-collision, steps}]`` plus timing (``compile_s``, ``plan_ms_per_case``).
+collision, steps}]`` plus timing (``compile_s``, ``plan_ms_per_case``). ``--set KEY=VALUE`` deploys the policy in a
+changed env (a stronger safety shield, no sensor noise, ...) without retraining; the overrides
+are recorded in the JSON as ``env_overrides``.
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ def _parser():
     p.add_argument("--seed", type=int, default=12345, help="seed of the random lots and of the sensor noise")
     p.add_argument("--check", action="store_true", help="verify the trajectories with check_trajectory with --scenario too")
     p.add_argument("--batch", type=int, default=256, help="cases rolled out per vmapped call")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="deploy the policy in a changed env: override a field of its env config (repeatable), "
+                        "e.g. --set shield_rays=128; the observation's size cannot change")
     p.add_argument("--json", default=None, help="write the results here")
     return p
 
@@ -87,7 +92,8 @@ def main(argv=None) -> int:
     from jaxpark.scenarios import sample_cases
 
     try:
-        policy = load_policy(args.policy)
+        policy = load_policy(args.policy).with_env(args.set)
+        policy.env_params()
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -111,6 +117,8 @@ def main(argv=None) -> int:
         return 2
     result = evaluate(policy, cases, seed=args.seed, check=check, batch=args.batch)
     result["source"] = args.cases or f"{args.scenario} x {args.episodes} (seed {args.seed})"
+    if args.set:
+        result["env_overrides"] = list(args.set)
     print(json.dumps({k: v for k, v in result.items() if k != "per_case"}))
     if args.json:
         with open(args.json, "w") as f:

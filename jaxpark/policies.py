@@ -21,7 +21,7 @@ import jax.numpy as jnp
 from flax import serialization
 
 from jaxpark.checkpoint import read_policy
-from jaxpark.config import ConfigError, from_dict
+from jaxpark.config import ConfigError, apply_overrides, from_dict
 from jaxpark.env import EnvConfig, make_params
 
 
@@ -57,6 +57,23 @@ class LoadedPolicy:
 
     def env_params(self):
         return make_params(self.env_config)
+
+    def with_env(self, overrides) -> "LoadedPolicy":
+        """This policy deployed in a changed env: ``overrides`` are ``key=value`` strings on its
+        :class:`EnvConfig` (``shield=true``, ``shield_rays=128``, ``lidar_noise=0``). The network
+        is unchanged, so an override that changes the observation's size is refused."""
+        overrides = list(overrides)
+        if not overrides:
+            return self
+        try:
+            env_config = apply_overrides(self.env_config, overrides, "env override")
+        except ConfigError as e:
+            raise ValueError(str(e)) from None
+        changed = dataclasses.replace(self, env_config=env_config)
+        if changed.obs_dim != self.obs_dim:
+            raise ValueError(f"env override {' '.join(overrides)} changes the observation of {self.path} from "
+                             f"{self.obs_dim} to {changed.obs_dim} numbers; the policy cannot read it")
+        return changed
 
 
 def load_policy(directory: str | os.PathLike) -> LoadedPolicy:

@@ -14,9 +14,11 @@ The check, once per decision (an action held for ``repeat`` steps of ``dt``):
    of each LiDAR return (rays shorter than ``lidar_range``) to it is measured.
 3. A return that the motion brings within reach of the footprint (``margin`` plus a share
    ``gap`` of the angle to the neighbouring rays) *and* nearer than it is now triggers the
-   shield; the throttle is then replaced by the one that brakes to a stop fastest (the steering
-   is kept). Returns the car is already close to but not approaching, such as neighbours beside
-   a bay, never trigger it, so the car can still park between them.
+   shield; the throttle is then replaced by the one that, held, brakes to a stop fastest without
+   reversing (the steering
+   is kept if braking along its arc is clear, else the car's current steering, whose arc the
+   previous decision cleared). Returns the car is already close to but not approaching, such as
+   neighbours beside a bay, never trigger it, so the car can still park between them.
 
 The ranges are measured from the footprint centre, ray ``i`` at ``yaw + 2 pi i / n_rays``
 (:mod:`jaxpark.sensors`). Rays fan out, so an obstacle thinner than the gap between two rays can
@@ -65,24 +67,19 @@ def predicted_travel(v, throttle, max_speed, max_accel, dt, repeat: int):
     return jnp.stack(distances), v
 
 
-def brake_throttle(v, max_accel, dt):
-    """The throttle in [-1, 1] that brings signed speed ``v`` to 0 fastest (exactly 0 when it can)."""
-    return jnp.clip(-v / (max_accel * dt), -1.0, 1.0)
+def brake_throttle(v, max_accel, dt, repeat: int = 1):
+    """The throttle in [-1, 1] that, held for ``repeat`` steps of ``dt``, brings signed speed ``v``
+    to 0 fastest without passing through it: exactly 0 at the end of the held steps when it can
+    (a throttle that stopped the car in one step would drive it back the other way in the next)."""
+    return jnp.clip(-v / (max_accel * dt * repeat), -1.0, 1.0)
 
 
-def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_accel, dt, margin,
-                  gap=0.0, repeat: int = 1):
-    """``(action, triggered)``: ``action`` (``f32[2]``) with its throttle replaced by a full
-    brake when holding it for ``repeat`` steps and then braking would bring a LiDAR return of
-    ``ranges`` (``f32[n_rays]``, metres from the footprint centre) within its reach of the
-    footprint, and nearer than it is now. ``v`` is the signed speed (m/s).
-
-    A return at range ``r`` reaches ``margin + gap * r * sin(pi / n_rays)`` metres: ``gap = 1``
-    covers half the angle to each neighbouring ray, where a thin obstacle could hide; ``gap = 0``
-    trusts the returns as points. The prediction uses the sanitised action; the returned one
-    keeps any NaN steering for the simulator to count."""
-    action = jnp.asarray(action, jnp.float32)
-    clean, _ = sanitize_action(action)
+def sweep_hits(car: Car, v, ranges, steer, throttle, *, lidar_range, max_speed, max_accel, dt, margin,
+               gap=0.0, repeat: int = 1):
+    """True when holding ``(steer, throttle)`` (normalised, clean) for ``repeat`` steps of ``dt``
+    and then braking would bring a LiDAR return of ``ranges`` (``f32[n_rays]``, metres from the
+    footprint centre) within reach of the footprint, and nearer than it is now; ``v`` is the
+    signed speed (m/s). A return at range ``r`` reaches ``margin + gap * r * sin(pi / n_rays)``."""
     n_rays = ranges.shape[-1]
     angles = ray_angles(n_rays)
     seen = ranges < lidar_range - 1e-3
@@ -91,11 +88,11 @@ def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_ac
     px = ranges * jnp.cos(angles) + offset
     py = ranges * jnp.sin(angles)
 
-    distances, _ = predicted_travel(v, clean[1], max_speed, max_accel, dt, repeat)
+    distances, _ = predicted_travel(v, throttle, max_speed, max_accel, dt, repeat)
     low = jnp.minimum(jnp.min(distances), 0.0)
     high = jnp.maximum(jnp.max(distances), 0.0)
     s = low + (high - low) * jnp.linspace(0.0, 1.0, N_SAMPLES)
-    curvature = jnp.tan(clean[0] * car.max_steer) / car.wheelbase
+    curvature = jnp.tan(steer * car.max_steer) / car.wheelbase
     x, y, yaw = _arc_poses(curvature, s)
     c, si = jnp.cos(yaw), jnp.sin(yaw)
     cx, cy = x + offset * c, y + offset * si                 # footprint centres, [S]
@@ -107,6 +104,30 @@ def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_ac
     closest = jnp.min(along, axis=0)
     # A return stands for the surface around it, up to half the angle to the next ray.
     reach = margin + ranges * (gap * math.sin(math.pi / n_rays))
-    triggered = jnp.any(seen & (closest < reach) & (closest < now - 1e-3))
-    braked = action.at[1].set(brake_throttle(v, max_accel, dt))
+    return jnp.any(seen & (closest < reach) & (closest < now - 1e-3))
+
+
+def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_accel, dt, margin,
+                  gap=0.0, repeat: int = 1, steer=None):
+    """``(action, triggered)``: ``action`` (``f32[2]``), or a brake when :func:`sweep_hits` says
+    holding it for ``repeat`` steps and then braking would run into a LiDAR return.
+
+    The brake keeps the commanded steering when braking along *its* arc is clear; otherwise it
+    keeps ``steer``, the car's current steering (normalised; ``None``: the commanded one). That
+    arc, held and then braked, is the plan this shield cleared at the previous decision, so
+    braking along it stays inside what was checked: a policy cannot swerve into an obstacle
+    while it is being stopped. The prediction uses the sanitised action; a non-triggered action
+    is returned as given, and a commanded NaN steering that the brake keeps stays NaN, for the
+    simulator to count."""
+    action = jnp.asarray(action, jnp.float32)
+    clean, _ = sanitize_action(action)
+    kw = dict(lidar_range=lidar_range, max_speed=max_speed, max_accel=max_accel, dt=dt, margin=margin, gap=gap)
+    triggered = sweep_hits(car, v, ranges, clean[0], clean[1], repeat=repeat, **kw)
+    brake = brake_throttle(v, max_accel, dt, repeat)
+    if steer is None:
+        keep = action[0]
+    else:
+        swerves = sweep_hits(car, v, ranges, clean[0], brake, repeat=repeat, **kw)
+        keep = jnp.where(swerves, jnp.clip(steer, -1.0, 1.0), action[0])
+    braked = jnp.stack([keep, brake]).astype(jnp.float32)
     return jnp.where(triggered, braked, action), triggered

@@ -42,6 +42,8 @@ def test_predicted_travel_is_the_held_steps_then_a_full_brake():
     np.testing.assert_allclose(dist, [-0.25, -0.25 - 2.5 ** 2 / 4.0], atol=1e-6)
     assert float(shield.brake_throttle(jnp.float32(0.1), 2.0, 0.1)) == pytest.approx(-0.5)
     assert float(shield.brake_throttle(jnp.float32(-2.0), 2.0, 0.1)) == 1.0
+    # held for two steps: 0.3 m/s -> 0.15 -> 0, not 0.3 -> 0 -> -0.3
+    assert float(shield.brake_throttle(jnp.float32(0.3), 2.0, 0.1, repeat=2)) == pytest.approx(-0.75)
 
 
 def _ranges_with(n_rays, ray, distance):
@@ -85,6 +87,25 @@ def test_a_close_neighbour_beside_the_car_does_not_block_driving_along_it():
     out, _ = shield.shield_action(CAR, jnp.float32(2.0), _ranges_with(32, 0, 2.8), jnp.array([jnp.nan, 1.0]),
                                   margin=0.03, **LIMITS)
     assert math.isnan(float(out[0])) and float(out[1]) == -1.0
+
+
+def test_a_braked_car_cannot_swerve_into_what_it_is_stopping_for():
+    """At 2 m/s, a return 0.46 m ahead of the bumper and 0.28 m right of the car's side: braking
+    straight stops ~1 m on, clear of it; braking on full right lock swings the nose into it. The
+    brake then keeps the current steering (straight), not the commanded one."""
+    n = 360
+    ranges = _ranges_with(n, n - 26, 2.5)                       # ray at -26 degrees, 2.5 m
+    hard_right = jnp.array([-1.0, 1.0])
+    kw = dict(margin=0.03, **LIMITS)
+    out, hit = shield.shield_action(CAR, jnp.float32(2.0), ranges, hard_right, steer=jnp.float32(0.0), **kw)
+    assert bool(hit) and np.allclose(out, [0.0, -1.0])
+    out, _ = shield.shield_action(CAR, jnp.float32(2.0), ranges, hard_right, **kw)     # no current steer given
+    assert np.allclose(out, [-1.0, -1.0])
+    # A return straight ahead 1.2 m from the bumper: driving on at full throttle would reach it,
+    # braking straight would not, so the commanded straight steering is kept (not the current lock).
+    ahead = _ranges_with(n, 0, 0.5 * float(CAR.length) + 1.2)
+    out, hit = shield.shield_action(CAR, jnp.float32(2.0), ahead, jnp.array([0.0, 1.0]), steer=jnp.float32(-1.0), **kw)
+    assert bool(hit) and np.allclose(out, [0.0, -1.0])
 
 
 def test_gap_widens_each_return_by_the_angle_to_its_neighbours():
@@ -140,7 +161,7 @@ def test_shield_penalty_is_charged_once_per_braked_decision(tmp_path):
     held = advance_held(on.params, s, full, 2)
     assert bool(held.info["shielded"])
     # the same braked action without the shield: the rewards differ by exactly the penalty
-    braked = jnp.array([0.0, float(shield.brake_throttle(s.vehicle.v, 2.0, 0.1))])
+    braked = jnp.array([0.0, float(shield.brake_throttle(s.vehicle.v, 2.0, 0.1, repeat=2))])
     plain = advance_held(off.params, s, braked, 2)
     assert float(held.reward) == pytest.approx(float(plain.reward) - 0.5, abs=1e-5)
     np.testing.assert_allclose(float(held.vehicle.v), float(plain.vehicle.v), atol=1e-6)
@@ -163,3 +184,43 @@ def test_bad_shield_options_raise():
     for bad in (dict(shield_margin=-0.1), dict(shield_gap=-1.0), dict(shield_margin=float("nan"))):
         with pytest.raises(ValueError, match="shield_"):
             jaxpark.make("mixed", shield=True, **bad)
+
+
+def test_shield_rays_feed_the_shield_a_denser_scan_and_the_policy_the_same_rays(tmp_path):
+    case = casekit.load_one(tmp_path, _toward_wall_case())
+    plain = jaxpark.make("perpendicular", lidar_noise=0.0, n_rays=8, grid_size=1, shield=True)
+    dense = jaxpark.make("perpendicular", lidar_noise=0.0, n_rays=8, grid_size=1, shield=True, shield_rays=32)
+    a, b = plain.reset_to(case, jax.random.key(0)), dense.reset_to(case, jax.random.key(0))
+    assert dense.obs_dim == plain.obs_dim and b.info["lidar"].shape == (32,)
+    np.testing.assert_allclose(np.asarray(b.obs), np.asarray(a.obs), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(b.info["lidar"][::4]), np.asarray(a.info["lidar"]), atol=1e-6)
+    # without the shield, shield_rays changes nothing: the scan stays at n_rays
+    off = jaxpark.make("perpendicular", n_rays=8, grid_size=1, shield_rays=32)
+    assert off.reset_to(case, jax.random.key(0)).info["lidar"].shape == (8,)
+
+
+def test_a_thin_pole_between_sparse_rays_is_caught_by_the_dense_scan(tmp_path):
+    """A 0.2 m pole in front of the bumper's left corner, 1.3 m ahead: 8 rays miss it, 128 see it."""
+    front = 4.0 + float(CAR.length - CAR.rear_overhang)   # rear axle at x = 4: the bumper's x
+    pole = {"x": front + 1.3, "y": 8.0 + 0.5 * float(CAR.width) - 0.2, "yaw": 0.0, "length": 0.2, "width": 0.2}
+    case = casekit.load_one(tmp_path, casekit.case_dict(name="pole", obstacles=[pole], moving=[]))
+    full = jnp.array([0.0, 1.0])
+    outcome = {}
+    for rays in (0, 128):
+        env = jaxpark.make("perpendicular", lidar_noise=0.0, n_rays=8, grid_size=1, shield=True, shield_rays=rays)
+        s = env.reset_to(case, jax.random.key(0))
+        if rays == 0:   # precondition: no sparse ray reaches the pole (each reads a wall, >= 3.9 m)
+            assert float(jnp.min(s.info["lidar"])) > 3.8
+        step = jax.jit(env.step)
+        for _ in range(60):
+            s = step(s, full)
+            if bool(s.done):
+                break
+        outcome[rays] = bool(s.info["collision"])
+    assert outcome == {0: True, 128: False}
+
+
+def test_shield_rays_must_be_a_multiple_of_n_rays():
+    for bad in (-8, 40):
+        with pytest.raises(ValueError, match="shield_rays"):
+            jaxpark.make("mixed", n_rays=32, shield=True, shield_rays=bad)

@@ -100,6 +100,29 @@ def test_evaluate_json(run_dir, tmp_path):
     assert evaluate.main(["--policy", str(tmp_path), "--scenario", "parallel"]) == 2
 
 
+def test_evaluate_deploys_a_policy_in_a_changed_env(run_dir, tmp_path, capsys):
+    """--set overrides the policy's env config (here: the shield with a denser scan), is recorded
+    in the JSON, and refuses what the network cannot read or the config does not know."""
+    from jaxpark import evaluate
+    from jaxpark.policies import load_policy
+    policy = str(run_dir / "out" / "policy")
+    js = tmp_path / "eval.json"
+    sets = ["--set", "shield=true", "--set", "shield_rays=32"]
+    assert evaluate.main(["--policy", policy, "--scenario", "perpendicular", "--episodes", "2", "--json", str(js), *sets]) == 0
+    res = json.loads(js.read_text())
+    assert res["env_overrides"] == ["shield=true", "shield_rays=32"] and res["n"] == 2
+    deployed = load_policy(policy).with_env(["shield=true", "shield_rays=32"])
+    assert deployed.env_params().scan_rays == 32 and deployed.env_params().n_rays == 8
+    capsys.readouterr()
+    assert evaluate.main(["--policy", policy, "--scenario", "perpendicular", "--set", "n_rays=16"]) == 2
+    assert "changes the observation" in capsys.readouterr().err
+    assert evaluate.main(["--policy", policy, "--scenario", "perpendicular", "--set", "shield_rayz=32"]) == 2
+    assert "shield_rayz" in capsys.readouterr().err
+    assert evaluate.main(["--policy", policy, "--scenario", "perpendicular", "--set", "shield=true",
+                          "--set", "shield_rays=12"]) == 2
+    assert "shield_rays must be 0 or a multiple of n_rays" in capsys.readouterr().err
+
+
 def test_train_with_demonstrations_resumes(tmp_path, capsys):
     """A tiny run with Hybrid A* demonstrations and two-step decisions: planning statistics,
     pretraining, a resume that restores the demonstration buffer from the checkpoint, and an
@@ -127,3 +150,35 @@ def test_train_with_demonstrations_resumes(tmp_path, capsys):
     assert evaluate.main(["--policy", str(out / "policy"), "--scenario", "perpendicular", "--episodes", "2",
                           "--json", str(js)]) == 0
     assert json.loads(js.read_text())["n"] == 2
+
+
+def _load_failure_modes():
+    import importlib.util
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("failure_modes", os.path.join(root, "benchmarks", "failure_modes.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_failure_modes_names_what_was_hit(run_dir, tmp_path):
+    """benchmarks/failure_modes.py: the slot classes of a pose placed on a pillar and a
+    pedestrian, and a run of the tiny policy whose outcomes add up."""
+    import jaxpark
+    fm = _load_failure_modes()
+    case = next(c for c in jaxpark.sample_cases("mixed", 40, seed=3) if bool(c.obstacle_mask[12]) and bool(c.moving_mask.any()))
+    box = np.asarray(case.obstacles[12])
+    rows = {"x": np.array([box[0]]), "y": np.array([box[1]]), "yaw": np.array([0.0]), "steps": 0}
+    expected = "cones" if max(box[3], box[4]) <= fm.CONE_SIZE + 1e-6 else "pillars"
+    assert expected in fm.hit_classes(case, rows, "mixed", 0.1)
+    ped = np.asarray(case.moving[int(np.argmax(np.asarray(case.moving_mask)))])
+    rows = {"x": np.array([ped[0]]), "y": np.array([ped[1]]), "yaw": np.array([0.0]), "steps": 0}
+    assert "pedestrians" in fm.hit_classes(case, rows, "mixed", 0.1)
+    rows = {"x": np.array([0.2]), "y": np.array([10.0]), "yaw": np.array([0.0]), "steps": 0}
+    assert "wall" in fm.hit_classes(case, rows, "mixed", 0.1)
+    js = tmp_path / "failures.json"
+    assert fm.main(["--policy", str(run_dir / "out" / "policy"), "--episodes", "3", "--set", "shield=true",
+                    "--json", str(js)]) == 0
+    res = json.loads(js.read_text())
+    assert res["n"] == 3 and sum(res["outcomes"].values()) == 3 and res["overrides"] == ["shield=true"]
+    assert fm.main(["--policy", str(run_dir / "out" / "policy"), "--set", "n_rays=3"]) == 2
