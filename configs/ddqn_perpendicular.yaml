@@ -5,9 +5,10 @@ algo: ddqn
 seed: 0
 # The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
 # whichever comes first, total_steps or time_limit_s (below).
-# The shipped policy policies/ddqn_perpendicular is this config's run: 8503296 env steps in 1742 s here
-# (another training shared the 2 cores); total_steps makes the run reproducible by step count.
-total_steps: 8503296
+# The shipped policy policies/ddqn_perpendicular is this config's 29-minute run: 10010624 env steps
+# in 1743 s here (another training shared the 2 cores); total_steps makes the run reproducible by
+# step count.
+total_steps: 10010624
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -44,6 +45,16 @@ env:
   # numbers; the rays already see every box, and the first layer was a third of the compute.
   n_rays: 32
   grid_size: 1
+  # DEPARTURE from configs/sac_perpendicular.yaml: the LiDAR safety shield (jaxpark/shield.py),
+  # checking a 128-ray scan (the observation keeps its 32 rays) with 0.06 m of margin, about the
+  # LiDAR noise; reward.shield = 0.1 per braked decision. Measured (29-minute runs beside a
+  # second training, 1000 fresh lots): 71.7 % strict without it (25.5 % collisions, 8.50 M env
+  # steps), 94.4 % with it (1.2 % collisions, 10.01 M env steps) and 20 of the 20 case files.
+  shield: true
+  shield_rays: 128
+  shield_margin: 0.06
+  reward:
+    shield: 0.1
 demos:
   # Hybrid A* demonstrations, as for SAC (see configs/sac_perpendicular.yaml): 1000 lots planned
   # and tracked with actions snapped to the grid below, 5000 pretraining steps, a quarter of

@@ -5,11 +5,11 @@ algo: dqn
 seed: 0
 # The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
 # whichever comes first, total_steps or time_limit_s (below).
-# The shipped policy policies/dqn_perpendicular is this config's run: 6291456 env steps in 867 s here
-# (another training shared the 2 cores); total_steps makes the run reproducible by step count.
-# A longer run (9.65 M env steps, 29 min) ended at 56.5 %: DQN swings between evaluations
-# (64-lot evaluations 58-84 % after 5 M steps); OUT/policy_best keeps the best one.
-total_steps: 6291456
+# The shipped policy policies/dqn_perpendicular is this config's 29-minute run: 6979584 env steps
+# in 1744 s here (another training shared the 2 cores); total_steps makes the run reproducible by
+# step count. Without the shield (below) DQN swung between evaluations (64-lot evaluations 58-84 %
+# after 5 M steps; a 9.65 M-step run ended at 56.5 %); OUT/policy_best keeps the best one.
+total_steps: 6979584
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -46,6 +46,16 @@ env:
   # numbers; the rays already see every box, and the first layer was a third of the compute.
   n_rays: 32
   grid_size: 1
+  # DEPARTURE from configs/sac_perpendicular.yaml: the LiDAR safety shield (jaxpark/shield.py),
+  # checking a 128-ray scan (the observation keeps its 32 rays) with 0.06 m of margin, about the
+  # LiDAR noise; reward.shield = 0.1 per braked decision. Measured (29-minute runs beside a
+  # second training, 1000 fresh lots): 75.6 % strict without it (23.1 % collisions), 82.0 % with
+  # it (1.6 % collisions; most failures left are timeouts dithering within 1 m of the spot).
+  shield: true
+  shield_rays: 128
+  shield_margin: 0.06
+  reward:
+    shield: 0.1
 demos:
   # Hybrid A* demonstrations, as for SAC (see configs/sac_perpendicular.yaml): 1000 lots planned
   # and tracked with actions snapped to the grid below, 5000 pretraining steps, a quarter of
