@@ -3,9 +3,9 @@
     python benchmarks/failure_modes.py --policy policies/sac_mixed [--scenario mixed] [--episodes 500]
                                        [--seed 123] [--set shield_rays=128] [--json OUT]
 
-The policy drives :func:`jaxpark.trajectory.make_rollout` (the rollout behind ``evaluate`` and
-``plan``) on ``--episodes`` lots of ``jaxpark.scenarios.sample_cases(scenario, n, seed)``. Each
-episode ends as one of:
+The policy drives :func:`jaxpark.evaluate.rollout_cases` (the batched rollout behind ``evaluate``)
+on ``--episodes`` lots of ``jaxpark.scenarios.sample_cases(scenario, n, seed)``. Each episode
+ends as one of:
 
 - ``strict``: parked (the simulator's strict success);
 - ``collision``, split by the obstacles the footprint overlaps at the colliding step, named by the
@@ -89,36 +89,23 @@ def hit_classes(case, rows, scenario: str, dt: float) -> list[str]:
 
 def diagnose(policy, cases, scenario: str, seed: int = 123, batch: int = 256) -> list[dict]:
     """One row per case: outcome, what was hit, speed (m/s), time (s) and spot distance (m)."""
-    import jax
+    from jaxpark.evaluate import rollout_cases
 
-    from jaxpark.cases import stack_cases
-    from jaxpark.trajectory import make_rollout
-
-    params = policy.env_params()
     dt = float(policy.env_config.dt)
-    runner = jax.jit(jax.vmap(make_rollout(params, policy.act, action_repeat=policy.action_repeat)))
-    keys = jax.random.split(jax.random.PRNGKey(seed), len(cases))
     out = []
-    size = min(batch, len(cases))
-    for lo in range(0, len(cases), size):
-        chunk = cases[lo:lo + size]
-        pad = size - len(chunk)
-        index = np.asarray(list(range(lo, lo + len(chunk))) + [lo] * pad)
-        rows = jax.device_get(runner(stack_cases(chunk + [chunk[-1]] * pad), keys[index]))
-        for i, case in enumerate(chunk):
-            one = {k: v[i] for k, v in rows.items()}
-            k = int(one["steps"])
-            center = np.asarray(case.car.footprint(one["x"][k], one["y"][k], one["yaw"][k]))[:2]
-            spot_dist = float(np.hypot(*(center - np.asarray(case.spot)[:2])))
-            row = {"case": lo + i, "steps": k, "time_s": round(k * dt, 2), "speed": round(abs(float(one["v"][k])), 3),
-                   "spot_dist": round(spot_dist, 3)}
-            if bool(one["success"]):
-                row["outcome"] = "strict"
-            elif bool(one["collision"]):
-                row.update(outcome="collision", hit=hit_classes(case, one, scenario, dt))
-            else:
-                row.update(outcome="timeout", where="near" if spot_dist <= NEAR_SPOT else "far")
-            out.append(row)
+    for index, case, one in rollout_cases(policy, cases, seed, batch):
+        k = int(one["steps"])
+        center = np.asarray(case.car.footprint(one["x"][k], one["y"][k], one["yaw"][k]))[:2]
+        spot_dist = float(np.hypot(*(center - np.asarray(case.spot)[:2])))
+        row = {"case": index, "steps": k, "time_s": round(k * dt, 2), "speed": round(abs(float(one["v"][k])), 3),
+               "spot_dist": round(spot_dist, 3)}
+        if bool(one["success"]):
+            row["outcome"] = "strict"
+        elif bool(one["collision"]):
+            row.update(outcome="collision", hit=hit_classes(case, one, scenario, dt))
+        else:
+            row.update(outcome="timeout", where="near" if spot_dist <= NEAR_SPOT else "far")
+        out.append(row)
     return out
 
 

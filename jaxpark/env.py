@@ -34,11 +34,11 @@ a done state are resets, not experience. ``info`` holds ``success`` (strict), ``
 Safety shield (``EnvConfig.shield``, off by default): before each decision :func:`decide` may
 replace the throttle by a brake when the action would drive the footprint within reach of a
 LiDAR return (``shield_margin`` plus ``shield_gap`` of the angle between rays; see
-:mod:`jaxpark.shield`); ``reward.shield`` is charged for
-each such decision. With ``shield_rays`` a multiple of ``n_rays`` the LiDAR casts that many rays,
-the shield checks all of them (``info["lidar"]``) and the observation keeps every
-``shield_rays / n_rays``-th, the same ``n_rays`` directions as without it. Every path that drives the car (``step``, :func:`advance_held`, the trainers,
-:func:`jaxpark.trajectory.make_rollout`) goes through it.
+:mod:`jaxpark.shield`); ``reward.shield`` is charged for each such decision. With
+``shield_rays`` a multiple of ``n_rays`` the LiDAR casts that many rays, the shield checks all of
+them (``info["lidar"]``) and the observation keeps every ``shield_rays / n_rays``-th, the same
+``n_rays`` directions as without it. Every path that drives the car (``step``,
+:func:`advance_held`, the trainers, :func:`jaxpark.trajectory.make_rollout`) goes through it.
 """
 
 from __future__ import annotations

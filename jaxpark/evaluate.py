@@ -36,46 +36,63 @@ def _parser():
     return p
 
 
-def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256) -> dict:
-    """Results dict (DESIGN.md §7) of ``policy`` (a LoadedPolicy) on a list of cases."""
+def rollout_cases(policy, cases, seed: int = 0, batch: int = 256, timing: dict | None = None):
+    """Yields ``(index, case, rows)`` for every case: ``rows`` is the case's
+    :func:`jaxpark.make_rollout` output (NumPy), the policy driven with its action repeat and the
+    sensor-noise key ``split(PRNGKey(seed), len(cases))[index]``. Cases run ``batch`` at a time
+    in one vmapped call (the last batch padded, so one shape compiles). With ``timing`` the first
+    batch runs twice and ``timing`` receives ``compile_s`` and ``run_s`` (warm seconds in all)."""
     import jax
     import numpy as np
 
     from jaxpark.cases import stack_cases
-    from jaxpark.trajectory import check_trajectory, make_rollout, trajectory_from_rollout
+    from jaxpark.trajectory import make_rollout
 
-    params = policy.env_params()
-    runner = jax.jit(jax.vmap(make_rollout(params, policy.act, action_repeat=policy.action_repeat)))
+    runner = jax.vmap(make_rollout(policy.env_params(), policy.act, action_repeat=policy.action_repeat))
+    runner = jax.jit(runner)
     keys = jax.random.split(jax.random.PRNGKey(seed), len(cases))
-    per_case, compile_s, run_s = [], 0.0, 0.0
-    ec = policy.env_config
     size = min(batch, len(cases))
+    compile_s, run_s = 0.0, 0.0
     for lo in range(0, len(cases), size):
         chunk = cases[lo:lo + size]
-        pad = size - len(chunk)          # the last chunk is padded (results dropped) so one shape compiles
+        pad = size - len(chunk)          # the padded rows' results are dropped
         stacked = stack_cases(chunk + [chunk[-1]] * pad)
-        chunk_keys = keys[jax.numpy.asarray(list(range(lo, lo + len(chunk))) + [lo] * pad)]
+        chunk_keys = keys[np.asarray(list(range(lo, lo + len(chunk))) + [lo] * pad)]
         t = time.perf_counter()
         rows = jax.block_until_ready(runner(stacked, chunk_keys))
-        if lo == 0:
+        if lo == 0 and timing is not None:
             compile_s = time.perf_counter() - t
             t = time.perf_counter()
             rows = jax.block_until_ready(runner(stacked, chunk_keys))
             compile_s -= time.perf_counter() - t
         run_s += time.perf_counter() - t
+        if timing is not None:
+            timing.update(compile_s=max(compile_s, 0.0), run_s=run_s)
         rows = jax.device_get(rows)
         for i, case in enumerate(chunk):
-            one = {k: v[i] for k, v in rows.items()}
-            entry = {"name": case.name or f"case-{lo + i:03d}", "strict": bool(one["success"]), "loose": bool(one["loose_success"]),
-                     "collision": bool(one["collision"]), "steps": int(one["steps"])}
-            if check:
-                traj = trajectory_from_rollout(one, ec.dt, policy.method)
-                res = check_trajectory(case, traj, max_speed=ec.max_speed, strict_yaw_deg=ec.strict_yaw_deg,
-                                       strict_speed=ec.strict_speed, loose_distance=ec.loose_distance,
-                                       loose_yaw_deg=ec.loose_yaw_deg)
-                entry.update(strict=bool(res.ok), loose=bool(res.loose), collision=not res.collision_free or entry["collision"],
-                             sim_strict=bool(one["success"]), length_m=round(res.length_m, 3), gear_shifts=res.gear_shifts)
-            per_case.append(entry)
+            yield lo + i, case, {k: v[i] for k, v in rows.items()}
+
+
+def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256) -> dict:
+    """Results dict (DESIGN.md §7) of ``policy`` (a LoadedPolicy) on a list of cases."""
+    import numpy as np
+
+    from jaxpark.trajectory import check_trajectory, trajectory_from_rollout
+
+    per_case, timing = [], {"compile_s": 0.0, "run_s": 0.0}
+    ec = policy.env_config
+    for index, case, one in rollout_cases(policy, cases, seed, batch, timing):
+        entry = {"name": case.name or f"case-{index:03d}", "strict": bool(one["success"]), "loose": bool(one["loose_success"]),
+                 "collision": bool(one["collision"]), "steps": int(one["steps"])}
+        if check:
+            traj = trajectory_from_rollout(one, ec.dt, policy.method)
+            res = check_trajectory(case, traj, max_speed=ec.max_speed, strict_yaw_deg=ec.strict_yaw_deg,
+                                   strict_speed=ec.strict_speed, loose_distance=ec.loose_distance,
+                                   loose_yaw_deg=ec.loose_yaw_deg)
+            entry.update(strict=bool(res.ok), loose=bool(res.loose), collision=not res.collision_free or entry["collision"],
+                         sim_strict=bool(one["success"]), length_m=round(res.length_m, 3), gear_shifts=res.gear_shifts)
+        per_case.append(entry)
+    compile_s, run_s = timing["compile_s"], timing["run_s"]
     n = len(per_case)
     mean = lambda key: float(np.mean([c[key] for c in per_case])) if n else 0.0
     timeout = float(np.mean([not c["strict"] and not c["collision"] and c["steps"] >= int(ec.max_steps) for c in per_case])) if n else 0.0
@@ -92,8 +109,7 @@ def main(argv=None) -> int:
     from jaxpark.scenarios import sample_cases
 
     try:
-        policy = load_policy(args.policy).with_env(args.set)
-        policy.env_params()
+        policy = load_policy(args.policy).with_env(args.set)      # validates the overridden env too
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -15,9 +15,8 @@ The check, once per decision (an action held for ``repeat`` steps of ``dt``):
 3. A return that the motion brings within reach of the footprint (``margin`` plus a share
    ``gap`` of the angle to the neighbouring rays) *and* nearer than it is now triggers the
    shield; the throttle is then replaced by the one that, held, brakes to a stop fastest without
-   reversing (the steering
-   is kept if braking along its arc is clear, else the car's current steering, whose arc the
-   previous decision cleared). Returns the car is already close to but not approaching, such as
+   reversing (the steering is kept if braking along its arc is clear, else the car's current
+   steering, whose arc the previous decision cleared). Returns the car is already close to but not approaching, such as
    neighbours beside a bay, never trigger it, so the car can still park between them.
 
 The ranges are measured from the footprint centre, ray ``i`` at ``yaw + 2 pi i / n_rays``
@@ -74,20 +73,27 @@ def brake_throttle(v, max_accel, dt, repeat: int = 1):
     return jnp.clip(-v / (max_accel * dt * repeat), -1.0, 1.0)
 
 
-def sweep_hits(car: Car, v, ranges, steer, throttle, *, lidar_range, max_speed, max_accel, dt, margin,
-               gap=0.0, repeat: int = 1):
-    """True when holding ``(steer, throttle)`` (normalised, clean) for ``repeat`` steps of ``dt``
-    and then braking would bring a LiDAR return of ``ranges`` (``f32[n_rays]``, metres from the
-    footprint centre) within reach of the footprint, and nearer than it is now; ``v`` is the
-    signed speed (m/s). A return at range ``r`` reaches ``margin + gap * r * sin(pi / n_rays)``."""
+def _returns(car: Car, ranges, lidar_range, margin, gap):
+    """The LiDAR returns of one scan, computed once per decision: their positions ``(px, py)`` in
+    the rear-axle frame, whether each ray hit something, its distance to the footprint now, and
+    its reach (``margin + gap * r * sin(pi / n_rays)``), each ``f32[n_rays]``."""
     n_rays = ranges.shape[-1]
     angles = ray_angles(n_rays)
-    seen = ranges < lidar_range - 1e-3
-    # Returns in the rear-axle frame of the current pose.
     offset = car.length * 0.5 - car.rear_overhang
     px = ranges * jnp.cos(angles) + offset
     py = ranges * jnp.sin(angles)
+    seen = ranges < lidar_range - 1e-3
+    now = _box_distance(px - offset, py, 0.5 * car.length, 0.5 * car.width)
+    # A return stands for the surface around it, up to half the angle to the next ray.
+    reach = margin + ranges * (gap * math.sin(math.pi / n_rays))
+    return px, py, seen, now, reach
 
+
+def _sweep_meets(car: Car, returns, v, steer, throttle, max_speed, max_accel, dt, repeat: int):
+    """Whether the footprint's sweep under ``(steer, throttle)`` held, then a brake, brings one of
+    ``returns`` (:func:`_returns`) within its reach and nearer than it is now."""
+    px, py, seen, now, reach = returns
+    offset = car.length * 0.5 - car.rear_overhang
     distances, _ = predicted_travel(v, throttle, max_speed, max_accel, dt, repeat)
     low = jnp.minimum(jnp.min(distances), 0.0)
     high = jnp.maximum(jnp.max(distances), 0.0)
@@ -100,11 +106,18 @@ def sweep_hits(car: Car, v, ranges, steer, throttle, *, lidar_range, max_speed, 
     local_x = rx * c[:, None] + ry * si[:, None]
     local_y = -rx * si[:, None] + ry * c[:, None]
     along = _box_distance(local_x, local_y, 0.5 * car.length, 0.5 * car.width)     # [S, R]
-    now = _box_distance(px - offset, py, 0.5 * car.length, 0.5 * car.width)         # [R]
     closest = jnp.min(along, axis=0)
-    # A return stands for the surface around it, up to half the angle to the next ray.
-    reach = margin + ranges * (gap * math.sin(math.pi / n_rays))
     return jnp.any(seen & (closest < reach) & (closest < now - 1e-3))
+
+
+def sweep_hits(car: Car, v, ranges, steer, throttle, *, lidar_range, max_speed, max_accel, dt, margin,
+               gap=0.0, repeat: int = 1):
+    """True when holding ``(steer, throttle)`` (normalised, clean) for ``repeat`` steps of ``dt``
+    and then braking would bring a LiDAR return of ``ranges`` (``f32[n_rays]``, metres from the
+    footprint centre) within reach of the footprint, and nearer than it is now; ``v`` is the
+    signed speed (m/s). A return at range ``r`` reaches ``margin + gap * r * sin(pi / n_rays)``."""
+    returns = _returns(car, ranges, lidar_range, margin, gap)
+    return _sweep_meets(car, returns, v, steer, throttle, max_speed, max_accel, dt, repeat)
 
 
 def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_accel, dt, margin,
@@ -121,13 +134,13 @@ def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_ac
     simulator to count."""
     action = jnp.asarray(action, jnp.float32)
     clean, _ = sanitize_action(action)
-    kw = dict(lidar_range=lidar_range, max_speed=max_speed, max_accel=max_accel, dt=dt, margin=margin, gap=gap)
-    triggered = sweep_hits(car, v, ranges, clean[0], clean[1], repeat=repeat, **kw)
+    returns = _returns(car, ranges, lidar_range, margin, gap)
+    meets = lambda throttle: _sweep_meets(car, returns, v, clean[0], throttle, max_speed, max_accel, dt, repeat)
+    triggered = meets(clean[1])
     brake = brake_throttle(v, max_accel, dt, repeat)
     if steer is None:
         keep = action[0]
     else:
-        swerves = sweep_hits(car, v, ranges, clean[0], brake, repeat=repeat, **kw)
-        keep = jnp.where(swerves, jnp.clip(steer, -1.0, 1.0), action[0])
+        keep = jnp.where(meets(brake), jnp.clip(steer, -1.0, 1.0), action[0])
     braked = jnp.stack([keep, brake]).astype(jnp.float32)
     return jnp.where(triggered, braked, action), triggered
