@@ -34,11 +34,16 @@ a done state are resets, not experience. ``info`` holds ``success`` (strict), ``
 Safety shield (``EnvConfig.shield``, off by default): before each decision :func:`decide` may
 replace the throttle by a brake when the action would drive the footprint within reach of a
 LiDAR return (``shield_margin`` plus ``shield_gap`` of the angle between rays; see
-:mod:`jaxpark.shield`); ``reward.shield`` is charged for each such decision. With
-``shield_rays`` a multiple of ``n_rays`` the LiDAR casts that many rays, the shield checks all of
-them (``info["lidar"]``) and the observation keeps every ``shield_rays / n_rays``-th, the same
-``n_rays`` directions as without it. Every path that drives the car (``step``,
+:mod:`jaxpark.shield`); ``reward.shield`` is charged for each such decision. Every path that drives the car (``step``,
 :func:`advance_held`, the trainers, :func:`jaxpark.trajectory.make_rollout`) goes through it.
+
+Dense scans: the LiDAR casts ``scan_rays = max(n_rays, lidar_rays, shield_rays if shield)`` rays,
+all of them in ``info["lidar"]``. The shield checks ``max(n_rays, shield_rays)`` of them, evenly
+spaced (all of them unless ``lidar_rays`` is larger). The observation keeps ``n_rays`` of
+them (:func:`reduce_scan`): by default every ``scan_rays / n_rays``-th, the same directions as
+without the dense scan; with ``lidar_reduce="min"`` the nearest return of each sector, so small
+obstacles between the observed directions (0.3 m cones are 0.6 m wide gaps apart at 3 m with 32
+rays) are still seen.
 """
 
 from __future__ import annotations
@@ -57,6 +62,7 @@ from jaxpark.shield import shield_action
 from jaxpark.vehicle import Car, VehicleState, bicycle_step, car_preset, sanitize_action
 
 OBS_HEAD = 9
+LIDAR_REDUCTIONS = ("subsample", "min")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,8 +107,10 @@ class EnvConfig:
     shield: bool = False                 # LiDAR safety shield (jaxpark.shield): brake before a hit
     shield_margin: float = 0.03          # m, clearance the shield keeps to LiDAR returns
     shield_gap: float = 0.25             # share of the angle between rays a return also covers
-    shield_rays: int = 0                 # > n_rays: the LiDAR casts this many rays for the shield,
-                                         # the observation keeps every (shield_rays / n_rays)-th
+    shield_rays: int = 0                 # > n_rays: the shield checks this many rays (a denser scan)
+    lidar_rays: int = 0                  # > n_rays: the LiDAR casts this many rays (a multiple of n_rays)
+    lidar_reduce: str = "subsample"      # how a denser scan becomes the n_rays observed: "subsample"
+                                         # (every k-th ray) or "min" (nearest return in each sector)
     reward: RewardConfig = RewardConfig()
 
 
@@ -146,6 +154,8 @@ class EnvParams:
     max_moving: int = struct.field(pytree_node=False, default=0)
     shield: bool = struct.field(pytree_node=False, default=False)
     scan_rays: int = struct.field(pytree_node=False, default=64)
+    shield_scan: int = struct.field(pytree_node=False, default=64)      # rays the shield checks
+    lidar_reduce: str = struct.field(pytree_node=False, default="subsample")
 
     @property
     def obs_dim(self) -> int:
@@ -168,10 +178,18 @@ def make_params(config: EnvConfig) -> EnvParams:
         value = getattr(config, key)
         if not (math.isfinite(value) and value >= 0):
             raise ValueError(f"env config {key} must be >= 0, got {value}")
-    if config.shield_rays < 0 or (config.shield_rays > config.n_rays and config.shield_rays % config.n_rays):
-        raise ValueError(f"env config shield_rays must be 0 or a multiple of n_rays ({config.n_rays}), "
-                         f"got {config.shield_rays}")
-    scan_rays = max(config.n_rays, config.shield_rays) if config.shield else config.n_rays
+    for key in ("shield_rays", "lidar_rays"):
+        value = getattr(config, key)
+        if value < 0 or (value > config.n_rays and value % config.n_rays):
+            raise ValueError(f"env config {key} must be 0 or a multiple of n_rays ({config.n_rays}), got {value}")
+    if config.lidar_reduce not in LIDAR_REDUCTIONS:
+        raise ValueError(f"env config lidar_reduce must be one of {', '.join(LIDAR_REDUCTIONS)}, "
+                         f"got {config.lidar_reduce!r}")
+    scan_rays = max(config.n_rays, config.lidar_rays, config.shield_rays if config.shield else 0)
+    shield_scan = max(config.n_rays, config.shield_rays)
+    if config.shield and scan_rays % shield_scan:
+        raise ValueError(f"env config: the shield checks every k-th of the {scan_rays} LiDAR rays, so lidar_rays "
+                         f"({config.lidar_rays}) must be a multiple of shield_rays ({config.shield_rays})")
     own_static, own_moving = scenarios.CAPACITY[config.scenario]
     f = lambda v: jnp.asarray(v, jnp.float32)
     params = EnvParams(
@@ -185,7 +203,8 @@ def make_params(config: EnvConfig) -> EnvParams:
         reward=RewardWeights(**{k: f(v) for k, v in dataclasses.asdict(config.reward).items()}),
         scenario=config.scenario, n_rays=config.n_rays, grid_size=config.grid_size,
         max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving),
-        shield=bool(config.shield), scan_rays=scan_rays)
+        shield=bool(config.shield), scan_rays=scan_rays, shield_scan=shield_scan,
+        lidar_reduce=config.lidar_reduce)
     if config.lot_bank < 0:
         raise ValueError(f"env config lot_bank must be >= 0, got {config.lot_bank}")
     if config.lot_bank:
@@ -269,8 +288,21 @@ def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key):
         (dx * c + dy * s) / 10.0, (-dx * s + dy * c) / 10.0, jnp.cos(yaw_error), jnp.sin(yaw_error),
         vehicle.v / params.max_speed, vehicle.steer / car.max_steer, dist / 10.0,
         spot[3] / car.length, spot[4] / car.width])
-    seen = ranges[::params.scan_rays // params.n_rays]
+    seen = reduce_scan(ranges, params.n_rays, params.lidar_reduce)
     return jnp.concatenate([head, seen / params.lidar_range, grid.reshape(-1)]), ranges
+
+
+def reduce_scan(ranges, n_rays: int, how: str = "subsample"):
+    """The ``n_rays`` observed ranges from a scan ``f32[k * n_rays]`` (ray ``j`` at ``2 pi j / (k n)``).
+
+    ``"subsample"`` keeps rays ``0, k, 2k, ...``; ``"min"`` gives observed ray ``i`` the nearest
+    return among the ``k`` rays of its sector, centred on ``i`` (rays ``i k - k // 2 ... i k + (k - 1) // 2``,
+    wrapping round), so a cone between the observed directions still shows.
+    """
+    k = ranges.shape[-1] // n_rays
+    if how == "subsample" or k == 1:
+        return ranges[..., ::k]
+    return jnp.roll(ranges, k // 2, axis=-1).reshape(*ranges.shape[:-1], n_rays, k).min(axis=-1)
 
 
 def _first_state(params: EnvParams, case: Case, key) -> State:
@@ -355,7 +387,8 @@ def decide(params: EnvParams, state: State, action, repeat: int = 1):
     if not params.shield:
         return action, jnp.zeros((), bool)
     car = state.case.car
-    return shield_action(car, state.vehicle.v, state.info["lidar"], action,
+    ranges = state.info["lidar"][::params.scan_rays // params.shield_scan]
+    return shield_action(car, state.vehicle.v, ranges, action,
                          lidar_range=params.lidar_range, max_speed=params.max_speed, max_accel=params.max_accel,
                          dt=params.dt, margin=params.shield_margin, gap=params.shield_gap, repeat=repeat,
                          steer=state.vehicle.steer / car.max_steer)

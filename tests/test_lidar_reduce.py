@@ -1,0 +1,100 @@
+"""Dense LiDAR scans and how the observation reduces them (EnvConfig.lidar_rays / lidar_reduce)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import casekit
+import jaxpark
+from jaxpark.env import reduce_scan
+from jaxpark.vehicle import car_preset
+
+CAR = car_preset("default")
+
+
+def _reference_reduce(ranges: np.ndarray, n: int, how: str) -> np.ndarray:
+    """Observed ray i from a scan of k * n rays, written out ray by ray."""
+    k = len(ranges) // n
+    if how == "subsample":
+        return np.array([ranges[i * k] for i in range(n)])
+    return np.array([min(ranges[(i * k + j) % len(ranges)] for j in range(-(k // 2), (k - 1) // 2 + 1))
+                     for i in range(n)])
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4, 8])
+@pytest.mark.parametrize("how", ["subsample", "min"])
+def test_reduce_scan_matches_a_ray_by_ray_reference(k, how):
+    n = 8
+    ranges = np.random.default_rng(k).uniform(0.1, 10.0, n * k).astype(np.float32)
+    got = np.asarray(reduce_scan(jnp.asarray(ranges), n, how))
+    np.testing.assert_array_equal(got, _reference_reduce(ranges, n, how))
+    # batched scans reduce row by row
+    batch = np.stack([ranges, ranges[::-1]])
+    np.testing.assert_array_equal(np.asarray(reduce_scan(jnp.asarray(batch), n, how))[1],
+                                  _reference_reduce(ranges[::-1], n, how))
+
+
+def _pole_case(tmp_path):
+    """A 0.2 m pole 1.3 m ahead of the bumper's left corner: none of 8 rays reaches it."""
+    front = 4.0 + float(CAR.length - CAR.rear_overhang)   # rear axle at x = 4: the bumper's x
+    pole = {"x": front + 1.3, "y": 8.0 + 0.5 * float(CAR.width) - 0.2, "yaw": 0.0, "length": 0.2, "width": 0.2}
+    return casekit.load_one(tmp_path, casekit.case_dict(name="pole", obstacles=[pole], moving=[]))
+
+
+def test_min_reduction_shows_a_pole_between_the_observed_rays(tmp_path):
+    case = _pole_case(tmp_path)
+    common = dict(lidar_noise=0.0, n_rays=8, grid_size=1)
+    sparse = jaxpark.make("perpendicular", **common)
+    sub = jaxpark.make("perpendicular", lidar_rays=128, **common)
+    near = jaxpark.make("perpendicular", lidar_rays=128, lidar_reduce="min", **common)
+    head, rays = 9, slice(9, 17)
+    a, b, c = (env.reset_to(case, jax.random.key(0)) for env in (sparse, sub, near))
+    assert sparse.obs_dim == sub.obs_dim == near.obs_dim == 18
+    assert b.info["lidar"].shape == c.info["lidar"].shape == (128,)
+    # subsampling keeps the sparse directions exactly; none sees the pole (all read >= 3.8 m)
+    np.testing.assert_allclose(np.asarray(b.obs), np.asarray(a.obs), atol=1e-6)
+    assert float(jnp.min(a.obs[rays])) * 10.0 > 3.8
+    # the sector minimum does: the front-left ray reads the pole, 1.3-1.6 m from the car's centre
+    # plus the front overhang, and no observed ray reads farther than the subsampled one
+    seen = np.asarray(c.obs[rays]) * 10.0
+    assert seen.min() < 4.0 and seen.argmin() in (0, 1)
+    assert np.all(seen <= np.asarray(b.obs[rays]) * 10.0 + 1e-5)
+    np.testing.assert_allclose(np.asarray(c.obs[:head]), np.asarray(a.obs[:head]), atol=1e-6)
+
+
+def test_lidar_rays_alone_makes_a_dense_scan_and_the_larger_of_two_wins(tmp_path):
+    case = _pole_case(tmp_path)
+    env = jaxpark.make("perpendicular", n_rays=8, grid_size=1, lidar_rays=32)
+    assert env.reset_to(case, jax.random.key(0)).info["lidar"].shape == (32,)
+    both = jaxpark.make("perpendicular", n_rays=8, grid_size=1, lidar_rays=16, shield=True, shield_rays=64)
+    assert both.params.scan_rays == 64
+
+
+def test_the_shield_checks_its_own_rays_of_a_denser_scan(tmp_path):
+    """Full throttle at the pole: a shield on 8 of 128 rays misses it, one on all 128 stops."""
+    case = _pole_case(tmp_path)
+    full = jnp.array([0.0, 1.0])
+    outcome = {}
+    for shield_rays in (0, 128):
+        env = jaxpark.make("perpendicular", lidar_noise=0.0, n_rays=8, grid_size=1, lidar_rays=128,
+                           lidar_reduce="min", shield=True, shield_rays=shield_rays)
+        assert env.params.scan_rays == 128 and env.params.shield_scan == max(8, shield_rays)
+        s, step = env.reset_to(case, jax.random.key(0)), jax.jit(env.step)
+        for _ in range(60):
+            s = step(s, full)
+            if bool(s.done):
+                break
+        outcome[shield_rays] = bool(s.info["collision"])
+    assert outcome == {0: True, 128: False}
+
+
+@pytest.mark.parametrize("bad, match", [
+    (dict(lidar_rays=-8), "lidar_rays"),
+    (dict(lidar_rays=40), "lidar_rays"),
+    (dict(lidar_reduce="mean"), "lidar_reduce must be one of subsample, min"),
+    (dict(lidar_rays=96, shield=True, shield_rays=64), "multiple of shield_rays"),
+])
+def test_bad_dense_scan_options_raise(bad, match):
+    with pytest.raises(ValueError, match=match):
+        jaxpark.make("mixed", n_rays=32, **bad)
