@@ -5,9 +5,10 @@ algo: ddqn
 seed: 0
 # The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
 # whichever comes first, total_steps or time_limit_s (below).
-# The shipped policy policies/ddqn_mixed is this config's run: 9781248 env steps in 1743 s here
-# (another training shared the 2 cores); total_steps makes the run reproducible by step count.
-total_steps: 9781248
+# The shipped policy policies/ddqn_mixed is this config's run up to its best 64-lot evaluation:
+# 7077888 env steps in 1191 s here (the 29-minute run went on to 9.86 M env steps; another
+# training shared the 2 cores); total_steps makes it reproducible by step count.
+total_steps: 7077888
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -50,6 +51,16 @@ env:
   # Measured (runs beside a second training, 1000 fresh lots): DDQN 32.6 % strict without it
   # (8.63 M env steps, 20 min), 41.8 % with it (9.78 M, 29 min).
   shield: true
+  # DEPARTURE from configs/sac_mixed.yaml: the shield checks a 128-ray scan with 0.06 m of margin
+  # (the DQN / DDQN perpendicular setting), and the policy sees that scan as 32 sector minima
+  # (lidar_reduce: min): the nearest return within +-5.6 degrees of each observed ray, so 0.3 m
+  # cones between the 32 directions show up (EnvConfig.lidar_reduce). Measured (29-minute runs
+  # beside a second training, 1000 fresh lots / the 20 case files): 41.6 % / 35 % with the
+  # 32-ray shield and the 32 subsampled rays; 34.4 % with the 128-ray shield alone (45 % timeouts);
+  # 50.9 % / 40 % with the 128-ray shield and the sector minima (18.5 % collisions, 30 % timeouts).
+  shield_rays: 128
+  shield_margin: 0.06
+  lidar_reduce: min
   reward:
     shield: 0.1
 demos:
