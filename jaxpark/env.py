@@ -22,7 +22,12 @@ Reward (weights in :class:`RewardConfig`)::
 
     - w_distance * dist - w_heading * |yaw error| - w_collision * collision - w_time
     + w_progress * (dist_before - dist) + w_heading_progress * (|err_before| - |err|)
-    + w_success * strict_success
+    + w_rs_progress * (rs_before - rs) + w_success * strict_success
+
+``rs`` (``info["rs_dist"]``, m) is the length of the shortest Reeds-Shepp path from the rear axle
+to its parked pose (the car centred in the spot, on the spot's heading), obstacles ignored: the
+distance a car that drives both ways and turns no tighter than its minimum radius still has to
+go. It is computed only when ``w_rs_progress`` is not 0 (else ``rs_dist`` reads 0).
 
 Termination: ``terminated`` on strict success or collision, ``truncated`` when ``steps`` reaches
 ``max_steps``; ``done = terminated | truncated``. A ``step`` from a done state ignores the action
@@ -58,6 +63,7 @@ from flax import struct
 
 from jaxpark import geometry, scenarios, sensors
 from jaxpark.cases import Case, pad_case
+from jaxpark.planners.reeds_shepp import shortest_length_jax
 from jaxpark.shield import shield_action
 from jaxpark.vehicle import Car, VehicleState, bicycle_step, car_preset, sanitize_action
 
@@ -77,6 +83,7 @@ class RewardConfig:
     heading_progress: float = 0.5
     success: float = 10.0
     shield: float = 0.0          # per decision the safety shield brakes (EnvConfig.shield)
+    rs_progress: float = 0.0     # per metre of Reeds-Shepp distance to the parked pose gained
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,6 +131,7 @@ class RewardWeights:
     heading_progress: jnp.ndarray
     success: jnp.ndarray
     shield: jnp.ndarray
+    rs_progress: jnp.ndarray
 
 
 @struct.dataclass
@@ -156,6 +164,7 @@ class EnvParams:
     scan_rays: int = struct.field(pytree_node=False, default=64)
     shield_scan: int = struct.field(pytree_node=False, default=64)      # rays the shield checks
     lidar_reduce: str = struct.field(pytree_node=False, default="subsample")
+    rs_shaping: bool = struct.field(pytree_node=False, default=False)  # reward.rs_progress != 0
 
     @property
     def obs_dim(self) -> int:
@@ -204,7 +213,7 @@ def make_params(config: EnvConfig) -> EnvParams:
         scenario=config.scenario, n_rays=config.n_rays, grid_size=config.grid_size,
         max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving),
         shield=bool(config.shield), scan_rays=scan_rays, shield_scan=shield_scan,
-        lidar_reduce=config.lidar_reduce)
+        lidar_reduce=config.lidar_reduce, rs_shaping=config.reward.rs_progress != 0.0)
     if config.lot_bank < 0:
         raise ValueError(f"env config lot_bank must be >= 0, got {config.lot_bank}")
     if config.lot_bank:
@@ -250,6 +259,17 @@ def parking_errors(car: Car, vehicle: VehicleState, spot):
     dist = jnp.hypot(foot[0] - spot[0], foot[1] - spot[1])
     yaw_error = geometry.wrap_angle(vehicle.yaw - spot[2])
     return dist, yaw_error, geometry.box_inside_box(foot, spot)
+
+
+def reeds_shepp_to_spot(params: EnvParams, car: Car, vehicle: VehicleState, spot):
+    """Shortest Reeds-Shepp length (m) from the rear-axle pose to the parked one (the car centred
+    in ``spot`` on its heading), at the car's minimum turning radius; 0 unless
+    ``params.rs_shaping`` (the reward uses it)."""
+    if not params.rs_shaping:
+        return jnp.zeros((), jnp.float32)
+    tx, ty = car.rear_axle_from_center(spot[0], spot[1], spot[2])
+    radius = car.wheelbase / jnp.tan(car.max_steer)
+    return shortest_length_jax(jnp.stack([vehicle.x, vehicle.y, vehicle.yaw]), jnp.stack([tx, ty, spot[2]]), radius)
 
 
 def in_collision(car: Car, vehicle: VehicleState, case: Case, moving):
@@ -315,7 +335,8 @@ def _first_state(params: EnvParams, case: Case, key) -> State:
     info = {"success": false, "loose_success": false, "collision": false, "terminated": false,
             "truncated": false, "steps": jnp.zeros((), jnp.int32),
             "lidar": jnp.zeros((params.scan_rays,), jnp.float32), "nan_actions": jnp.zeros((), jnp.int32),
-            "dist": dist, "yaw_error": yaw_error, "shielded": false}
+            "dist": dist, "yaw_error": yaw_error, "rs_dist": reeds_shepp_to_spot(params, case.car, vehicle, case.spot),
+            "shielded": false}
     return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
                  reward=zero, done=false, key=key, info=info)
 
@@ -360,6 +381,7 @@ def _advance(params: EnvParams, state: State, action) -> State:
     moving = move_obstacles(state.moving, case.lot, params.dt)
     collision = in_collision(car, vehicle, case, moving)
     dist, yaw_error, inside = parking_errors(car, vehicle, case.spot)
+    rs = reeds_shepp_to_spot(params, car, vehicle, case.spot)
     abs_err = jnp.abs(yaw_error)
     strict = inside & (abs_err <= params.strict_yaw) & (jnp.abs(vehicle.v) <= params.strict_speed) & ~collision
     loose = (dist <= params.loose_distance) & (abs_err <= params.loose_yaw) & ~collision
@@ -370,11 +392,12 @@ def _advance(params: EnvParams, state: State, action) -> State:
     reward = (-w.distance * dist - w.heading * abs_err - w.collision * collision - w.time
               + w.progress * (state.info["dist"] - dist)
               + w.heading_progress * (jnp.abs(state.info["yaw_error"]) - abs_err)
+              + w.rs_progress * (state.info["rs_dist"] - rs)
               + w.success * strict)
     info = {"success": strict, "loose_success": loose, "collision": collision, "terminated": terminated,
             "truncated": truncated, "steps": steps, "lidar": state.info["lidar"],
             "nan_actions": state.info["nan_actions"] + had_nan.astype(jnp.int32), "dist": dist,
-            "yaw_error": yaw_error, "shielded": state.info["shielded"]}
+            "yaw_error": yaw_error, "rs_dist": rs, "shielded": state.info["shielded"]}
     return state.replace(vehicle=vehicle, moving=moving, reward=reward.astype(jnp.float32),
                          done=terminated | truncated, info=info)
 

@@ -263,6 +263,7 @@ class RefParams:
     w_progress: float = 1.0
     w_heading_progress: float = 0.5
     w_success: float = 10.0
+    w_rs_progress: float = 0.0
 
 
 @dataclasses.dataclass
@@ -325,6 +326,10 @@ def transition(p: RefParams, case: RefCase, veh, moving, steps, action):
     truncated = steps >= p.max_steps and not terminated
     reward = (-p.w_distance * dist - p.w_heading * abs(err) - p.w_collision * coll - p.w_time
               + p.w_progress * (d0 - dist) + p.w_heading_progress * (abs(e0) - abs(err)) + p.w_success * strict)
+    rs_dist = 0.0
+    if p.w_rs_progress:
+        rs_dist = rs_to_spot(car, x, y, yaw, case.spot)
+        reward += p.w_rs_progress * (rs_to_spot(car, *veh[:3], case.spot) - rs_dist)
     # How close the success decisions are to their thresholds (for tolerant comparisons).
     spot_margin = float(np.min(np.abs(_in_spot_margins(corners, case.spot))))
     success_margin = min(spot_margin, abs(abs(err) - p.strict_yaw), abs(abs(v) - p.strict_speed),
@@ -332,7 +337,7 @@ def transition(p: RefParams, case: RefCase, veh, moving, steps, action):
     return dict(x=x, y=y, yaw=yaw, v=v, steer=steer, moving=moving, collision=coll, collision_margin=margin,
                 dist=dist, yaw_error=err, inside=inside, strict=strict, loose=loose, steps=steps,
                 terminated=terminated, truncated=truncated, done=terminated or truncated, reward=reward,
-                success_margin=success_margin)
+                success_margin=success_margin, rs_dist=rs_dist)
 
 
 def _in_spot_margins(corners, spot):
@@ -342,12 +347,23 @@ def _in_spot_margins(corners, spot):
     return np.concatenate([0.5 * spot[3] - np.abs(u), 0.5 * spot[4] - np.abs(w)])
 
 
+def parked_rear_axle(car: RefCar, spot):
+    """Rear-axle pose (x, y, yaw) of the car centred in the spot with the spot's heading."""
+    off = 0.5 * car.length - car.rear_overhang
+    return spot[0] - off * math.cos(spot[2]), spot[1] - off * math.sin(spot[2]), spot[2]
+
+
+def rs_to_spot(car: RefCar, x, y, yaw, spot):
+    """Shortest Reeds-Shepp length (m) from the rear axle to its parked pose (NumPy / math back end
+    of jaxpark.planners.reeds_shepp, itself checked against OMPL)."""
+    from jaxpark.planners.reeds_shepp import shortest_path
+    return shortest_path((x, y, yaw), parked_rear_axle(car, spot), car.wheelbase / math.tan(car.max_steer)).length
+
+
 def obs_head(p: RefParams, case: RefCase, x, y, yaw, v, steer):
     """The first 9 observation entries as the env docstring describes them."""
     car, spot = case.car, case.spot
-    # Rear-axle pose of the car centred in the spot with the spot's heading.
-    off = 0.5 * car.length - car.rear_overhang
-    tx, ty = spot[0] - off * math.cos(spot[2]), spot[1] - off * math.sin(spot[2])
+    tx, ty, _ = parked_rear_axle(car, spot)
     c, s = math.cos(yaw), math.sin(yaw)
     dx, dy = tx - x, ty - y
     dist, err, _, _ = parking_errors(car, x, y, yaw, spot)

@@ -188,6 +188,7 @@ def _compare(p, prev, action, nxt, where, check_sensors):
     np.testing.assert_allclose(np.asarray(nxt.moving, np.float64)[mm], want["moving"], atol=2e-5, err_msg=where)
     assert int(nxt.info["steps"]) == want["steps"], where
     np.testing.assert_allclose(float(nxt.info["dist"]), want["dist"], atol=2e-5, err_msg=where)
+    np.testing.assert_allclose(float(nxt.info["rs_dist"]), want["rs_dist"], rtol=1e-4, atol=1e-4, err_msg=where)
     assert abs(float(nxt.info["yaw_error"]) - want["yaw_error"]) < 2e-5, where
     if want["collision_margin"] > 1e-4:
         assert bool(nxt.info["collision"]) == want["collision"], (where, want["collision_margin"])
@@ -236,6 +237,35 @@ def test_transitions_match_reference(batch, perp_env):
             n_coll += want["collision"]
             n_checked += 1
     assert n_checked > 1500 and n_coll > 25 and n_reset > 20, (n_checked, n_coll, n_reset)
+
+
+def test_reeds_shepp_progress_reward_matches_reference():
+    """With ``reward.rs_progress`` the reward gains w * (rs_before - rs) per step, ``rs`` the
+    shortest Reeds-Shepp length to the parked rear-axle pose (NumPy reference); off, rs_dist is 0."""
+    env = jaxpark.make("mixed", lidar_noise=0.0, n_rays=16, grid_size=1,
+                       reward={"progress": 0.0, "rs_progress": 1.0})
+    p = dataclasses.replace(ref.RefParams(), w_progress=0.0, w_rs_progress=1.0)
+    states = jax.vmap(env.reset)(jax.random.split(jax.random.key(3), 6))
+    step = jax.jit(jax.vmap(env.step))
+    rng = np.random.default_rng(4)
+    checked = 0
+    for t in range(25):
+        actions = rng.uniform(-1, 1, (6, 2)).astype(np.float32)
+        nxt = step(states, jnp.asarray(actions))
+        for i in range(6):
+            prev = lot(host(states), i)
+            if t == 0:
+                rc = ref.ref_case(prev.case)
+                want0 = ref.rs_to_spot(rc.car, *np.asarray(prev.case.start, np.float64), rc.spot)
+                assert float(prev.info["rs_dist"]) == pytest.approx(want0, rel=1e-4, abs=1e-4)
+            if not bool(prev.done):
+                _compare(p, prev, actions[i], lot(host(nxt), i), f"lot {i}, step {t}", check_sensors=False)
+                checked += 1
+        states = nxt
+    assert checked > 100
+    # the shaping term is off by default, and rs_dist then reads 0
+    plain = jaxpark.make("mixed", n_rays=16, grid_size=1)
+    assert float(plain.reset(jax.random.key(3)).info["rs_dist"]) == 0.0
 
 
 def test_transitions_with_moving_obstacles_match_reference(perp_env, sampled_lots, tmp_path):

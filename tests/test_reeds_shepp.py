@@ -235,3 +235,21 @@ def test_invalid_arguments():
         rs.shortest_length(np.zeros((3, 2)), np.zeros((3, 2)), 1.0)
     with pytest.raises(ValueError):
         rs.sample_path((0, 0, 0), rs.shortest_path((0, 0, 0), (1, 1, 0), 1.0), 1.0, 0.0)
+
+
+def test_jax_shortest_length_matches_numpy_and_jits_and_vmaps():
+    import jax
+    import jax.numpy as jnp
+
+    starts, goals = _random_pairs(3000, 11)
+    near = goals[:1000] + np.random.default_rng(12).normal(0.0, [0.3, 0.3, 0.2], (1000, 3))
+    starts = np.concatenate([starts, near])
+    goals = np.concatenate([goals, goals[:1000]])
+    want = rs.shortest_length(starts, goals, 4.5)
+    got = jax.jit(rs.shortest_length_jax)(jnp.asarray(starts, jnp.float32), jnp.asarray(goals, jnp.float32), 4.5)
+    assert got.shape == want.shape and got.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(got), want, rtol=1e-3, atol=1e-4)
+    one = jax.vmap(rs.shortest_length_jax, in_axes=(0, None, None))(jnp.asarray(starts[:5], jnp.float32),
+                                                                  jnp.asarray(goals[0], jnp.float32), 2.0)
+    np.testing.assert_allclose(np.asarray(one), rs.shortest_length(starts[:5], goals[0], 2.0), rtol=1e-3, atol=1e-4)
+    assert float(rs.shortest_length_jax(jnp.zeros(3), jnp.zeros(3), 4.5)) == pytest.approx(0.0, abs=1e-6)

@@ -19,6 +19,8 @@ Public API
 - :func:`all_paths`: every feasible candidate path, shortest first.
 - :func:`shortest_length`: the shortest length for many pose pairs at once (a planner heuristic),
   all words evaluated with NumPy array operations over the pairs.
+- :func:`shortest_length_jax`: the same as a pure, jittable JAX function (the env's
+  ``reward.rs_progress`` shaping).
 - :func:`sample_path`: poses every ``step`` metres along a path, with gear and curvature.
 - :func:`path_end`: the pose a path ends at.
 
@@ -37,9 +39,9 @@ symmetries applied to the goal ``(x, y, phi)``:
 That gives 44 (formula, symmetry) candidates, which cover the paper's 48 words (``_lp_rm_l``
 solves both ``C|C|C`` and ``C|CC``: its last arc may go either way).
 
-The formula code is written once and runs on two back ends: NumPy arrays (vectorised over pose
-pairs and the symmetries, for :func:`shortest_length`) and Python floats with :mod:`math` (for one
-pair, where NumPy's per-call overhead would dominate).
+The formula code is written once and runs on three back ends: NumPy arrays (vectorised over pose
+pairs and the symmetries, for :func:`shortest_length`), Python floats with :mod:`math` (for one
+pair, where NumPy's per-call overhead would dominate) and JAX (:func:`shortest_length_jax`).
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ __all__ = [
     "shortest_path",
     "all_paths",
     "shortest_length",
+    "shortest_length_jax",
     "sample_path",
     "path_end",
 ]
@@ -80,6 +83,15 @@ _NUMPY = SimpleNamespace(
     sin=np.sin, cos=np.cos, atan2=np.arctan2, sqrt=np.sqrt, asin=np.arcsin,
     acos=np.arccos, rint=np.rint, maximum=np.maximum, minimum=np.minimum, any=np.any,
 )
+
+
+def _jax_ops() -> SimpleNamespace:
+    """The JAX back end (traceable; every formula is evaluated, there is no early exit)."""
+    import jax.numpy as jnp
+
+    return SimpleNamespace(sin=jnp.sin, cos=jnp.cos, atan2=jnp.arctan2, sqrt=jnp.sqrt, asin=jnp.arcsin,
+                           acos=jnp.arccos, rint=jnp.round, maximum=jnp.maximum, minimum=jnp.minimum,
+                           any=lambda mask: True)
 
 
 # --------------------------------------------------------------------------------------------
@@ -420,6 +432,37 @@ def _shortest_unit(x, y, phi) -> np.ndarray:
             total = sum(np.abs(d) for d in segs)
             best = np.minimum(best, np.where(ok, total, np.inf).min(axis=0))
     return best
+
+
+def shortest_length_jax(starts, goals, radius):
+    """:func:`shortest_length` as a pure JAX function: traceable, jittable and vmappable (no
+    Python loop over pairs, no early exit), in the inputs' precision (float32 by default).
+
+    Args:
+        starts: poses ``f32[..., 3]`` ``(x, y, yaw)``, metres / radians.
+        goals: poses ``f32[..., 3]``, broadcast against ``starts``.
+        radius: minimum turning radius in metres (> 0; a traced value is fine, it is not checked).
+
+    Returns:
+        ``f32[...]``, the shortest Reeds-Shepp path lengths in metres. In float32 a near-tie
+        between words may resolve to the other one; lengths agree with :func:`shortest_length`
+        to about 1e-4 relative.
+    """
+    import jax.numpy as jnp
+
+    ops = _jax_ops()
+    starts, goals = jnp.asarray(starts), jnp.asarray(goals)
+    dx, dy = goals[..., 0] - starts[..., 0], goals[..., 1] - starts[..., 1]
+    c0, s0 = jnp.cos(starts[..., 2]), jnp.sin(starts[..., 2])
+    x, y = (c0 * dx + s0 * dy) / radius, (-s0 * dx + c0 * dy) / radius
+    phi = goals[..., 2] - starts[..., 2]
+    stacked = [jnp.stack(parts) for parts in zip(*_variant_goals(x, y, phi, jnp.sin(phi), jnp.cos(phi)))]
+    best = jnp.full(x.shape, jnp.inf, x.dtype)
+    for base in _BASES:
+        ok, segs = base.solve(*(a[: base.n_variants] for a in stacked), ops)
+        total = sum(jnp.abs(d) for d in segs)
+        best = jnp.minimum(best, jnp.where(ok, total, jnp.inf).min(axis=0))
+    return best * radius
 
 
 def _segment_end(x: float, y: float, yaw: float, curvature: float, d: float):
