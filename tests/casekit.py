@@ -62,3 +62,27 @@ def crowded_case(name="crowded"):
                "vy": 0.3} for i in range(8)]
     return case_dict(name=name, obstacles=obstacles, moving=moving,
                      start={"x": 3.0, "y": 6.5, "yaw": 0.0})
+
+
+def thin_pole_case(tmp_path):
+    """BASE_CASE's start with a 0.2 m pole 1.3 m ahead of the front bumper's left corner, and
+    nothing else: none of 8 LiDAR rays from the footprint centre reaches it (all read >= 3.9 m)."""
+    v = BASE_CASE["vehicle"]
+    front = BASE_CASE["start"]["x"] + v["length"] - v["rear_overhang"]   # the bumper's x (yaw 0)
+    pole = {"x": front + 1.3, "y": BASE_CASE["start"]["y"] + 0.5 * v["width"] - 0.2, "yaw": 0.0,
+            "length": 0.2, "width": 0.2}
+    return load_one(tmp_path, case_dict(name="pole", obstacles=[pole], moving=[]))
+
+
+def collides_at_full_throttle(env, case, steps: int = 60) -> bool:
+    """Drives ``case`` straight ahead at full throttle (through the env's shield, if any) until
+    the episode ends or ``steps`` steps; whether it ended in a collision."""
+    import jax
+    import jax.numpy as jnp
+
+    s, step, full = env.reset_to(case, jax.random.key(0)), jax.jit(env.step), jnp.array([0.0, 1.0])
+    for _ in range(steps):
+        s = step(s, full)
+        if bool(s.done):
+            break
+    return bool(s.info["collision"])

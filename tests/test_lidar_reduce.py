@@ -8,10 +8,6 @@ import pytest
 import casekit
 import jaxpark
 from jaxpark.env import reduce_scan
-from jaxpark.vehicle import car_preset
-
-CAR = car_preset("default")
-
 
 def _reference_reduce(ranges: np.ndarray, n: int, how: str) -> np.ndarray:
     """Observed ray i from a scan of k * n rays, written out ray by ray."""
@@ -35,15 +31,8 @@ def test_reduce_scan_matches_a_ray_by_ray_reference(k, how):
                                   _reference_reduce(ranges[::-1], n, how))
 
 
-def _pole_case(tmp_path):
-    """A 0.2 m pole 1.3 m ahead of the bumper's left corner: none of 8 rays reaches it."""
-    front = 4.0 + float(CAR.length - CAR.rear_overhang)   # rear axle at x = 4: the bumper's x
-    pole = {"x": front + 1.3, "y": 8.0 + 0.5 * float(CAR.width) - 0.2, "yaw": 0.0, "length": 0.2, "width": 0.2}
-    return casekit.load_one(tmp_path, casekit.case_dict(name="pole", obstacles=[pole], moving=[]))
-
-
 def test_min_reduction_shows_a_pole_between_the_observed_rays(tmp_path):
-    case = _pole_case(tmp_path)
+    case = casekit.thin_pole_case(tmp_path)
     common = dict(lidar_noise=0.0, n_rays=8, grid_size=1)
     sparse = jaxpark.make("perpendicular", **common)
     sub = jaxpark.make("perpendicular", lidar_rays=128, **common)
@@ -64,7 +53,7 @@ def test_min_reduction_shows_a_pole_between_the_observed_rays(tmp_path):
 
 
 def test_lidar_rays_alone_makes_a_dense_scan_and_the_larger_of_two_wins(tmp_path):
-    case = _pole_case(tmp_path)
+    case = casekit.thin_pole_case(tmp_path)
     env = jaxpark.make("perpendicular", n_rays=8, grid_size=1, lidar_rays=32)
     assert env.reset_to(case, jax.random.key(0)).info["lidar"].shape == (32,)
     both = jaxpark.make("perpendicular", n_rays=8, grid_size=1, lidar_rays=16, shield=True, shield_rays=64)
@@ -73,19 +62,13 @@ def test_lidar_rays_alone_makes_a_dense_scan_and_the_larger_of_two_wins(tmp_path
 
 def test_the_shield_checks_its_own_rays_of_a_denser_scan(tmp_path):
     """Full throttle at the pole: a shield on 8 of 128 rays misses it, one on all 128 stops."""
-    case = _pole_case(tmp_path)
-    full = jnp.array([0.0, 1.0])
+    case = casekit.thin_pole_case(tmp_path)
     outcome = {}
     for shield_rays in (0, 128):
         env = jaxpark.make("perpendicular", lidar_noise=0.0, n_rays=8, grid_size=1, lidar_rays=128,
                            lidar_reduce="min", shield=True, shield_rays=shield_rays)
         assert env.params.scan_rays == 128 and env.params.shield_scan == max(8, shield_rays)
-        s, step = env.reset_to(case, jax.random.key(0)), jax.jit(env.step)
-        for _ in range(60):
-            s = step(s, full)
-            if bool(s.done):
-                break
-        outcome[shield_rays] = bool(s.info["collision"])
+        outcome[shield_rays] = casekit.collides_at_full_throttle(env, case)
     assert outcome == {0: True, 128: False}
 
 

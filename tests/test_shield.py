@@ -201,22 +201,13 @@ def test_shield_rays_feed_the_shield_a_denser_scan_and_the_policy_the_same_rays(
 
 def test_a_thin_pole_between_sparse_rays_is_caught_by_the_dense_scan(tmp_path):
     """A 0.2 m pole in front of the bumper's left corner, 1.3 m ahead: 8 rays miss it, 128 see it."""
-    front = 4.0 + float(CAR.length - CAR.rear_overhang)   # rear axle at x = 4: the bumper's x
-    pole = {"x": front + 1.3, "y": 8.0 + 0.5 * float(CAR.width) - 0.2, "yaw": 0.0, "length": 0.2, "width": 0.2}
-    case = casekit.load_one(tmp_path, casekit.case_dict(name="pole", obstacles=[pole], moving=[]))
-    full = jnp.array([0.0, 1.0])
+    case = casekit.thin_pole_case(tmp_path)
     outcome = {}
     for rays in (0, 128):
         env = jaxpark.make("perpendicular", lidar_noise=0.0, n_rays=8, grid_size=1, shield=True, shield_rays=rays)
-        s = env.reset_to(case, jax.random.key(0))
         if rays == 0:   # precondition: no sparse ray reaches the pole (each reads a wall, >= 3.9 m)
-            assert float(jnp.min(s.info["lidar"])) > 3.8
-        step = jax.jit(env.step)
-        for _ in range(60):
-            s = step(s, full)
-            if bool(s.done):
-                break
-        outcome[rays] = bool(s.info["collision"])
+            assert float(jnp.min(env.reset_to(case, jax.random.key(0)).info["lidar"])) > 3.8
+        outcome[rays] = casekit.collides_at_full_throttle(env, case)
     assert outcome == {0: True, 128: False}
 
 
