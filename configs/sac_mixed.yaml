@@ -8,9 +8,9 @@ seed: 0
 # whichever comes first, total_steps or time_limit_s (below). Beside another training on the 2
 # cores a perpendicular run makes ~2 700 env steps/s (two per decision, ~170 gradient steps/s).
 # The shipped policy policies/sac_mixed is this config's run up to its best 64-lot evaluation:
-# 2883584 env steps in 1521 s here (the 29-minute run went on to 3.33 M env steps, 45.9 %
-# strict; another training shared the 2 cores). total_steps makes it reproducible by step count.
-total_steps: 2883584
+# 5646720 env steps in 1701 s here (the 29-minute run went on to 5.88 M env steps; another
+# training shared the 2 cores). total_steps makes it reproducible by step count.
+total_steps: 5646720
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -34,7 +34,9 @@ updates_per_step: 4             # 4 gradient steps per 32 decisions
 # Measured on perpendicular, sharing the 2 cores with a second training: 87.3 % strict on 1000
 # fresh lots after 15 min (2.13 M env steps) with action_repeat 2; with action_repeat 1, 84 %
 # (64-lot evaluation) after 23 min (1.84 M env steps), and 86.0 % after 13.7 min alone.
-action_repeat: 2
+# DEPARTURE for mixed: one decision every 3 env steps (0.3 s), measured together with the
+# Reeds-Shepp shaping and the sector minima below.
+action_repeat: 3
 grad_clip: 10.0
 log_every: 16384
 eval_every: 131072
@@ -49,6 +51,11 @@ env:
   # numbers; the rays already see every box, and the first layer was a third of the compute.
   n_rays: 32
   grid_size: 1
+  # The LiDAR casts 128 rays and the policy sees them as 32 sector minima (the nearest return
+  # within +-5.6 degrees of each observed direction): a 0.3 m cone between two of 32 rays still
+  # shows. The shield keeps checking 32 of them, every 4th (shield_rays stays at n_rays).
+  lidar_rays: 128
+  lidar_reduce: min
   # The LiDAR safety shield (jaxpark/shield.py): a decision whose sweep (the held action, then a
   # full brake) would run into a LiDAR return is braked instead, and reward.shield = 0.1 is
   # charged for it. Half the failures without it were collisions, most with pillars and cones.
@@ -57,6 +64,16 @@ env:
   shield: true
   reward:
     shield: 0.1
+    # Progress is rewarded along the Reeds-Shepp distance to the parked pose (the obstacle-free
+    # length a car that drives both ways still has to go) instead of the straight-line distance:
+    # from a start anywhere in the lot the straight line points the car at the spot from the
+    # wrong side, and the policy dithered in open space several metres away.
+    # Measured (29-minute runs beside a second training, strict on 1000 fresh lots at each run's
+    # best 64-lot evaluation): 49.7 % with none of the three changes (the previous shipped run);
+    # sector minima 48.6 %; sector minima and action_repeat 3 50.1 %; Reeds-Shepp shaping alone
+    # 51.4 %; all three 58.2 % (and 50 % of the 20 case files, against 40 %).
+    progress: 0.0
+    rs_progress: 1.0
 demos:
   # Hybrid A* demonstrations (jaxpark/agents/demos.py), the method that made SAC park: 1000
   # training lots planned (~20 s) and tracked in the env; 5000 pretraining gradient steps on
