@@ -39,16 +39,17 @@ a done state are resets, not experience. ``info`` holds ``success`` (strict), ``
 Safety shield (``EnvConfig.shield``, off by default): before each decision :func:`decide` may
 replace the throttle by a brake when the action would drive the footprint within reach of a
 LiDAR return (``shield_margin`` plus ``shield_gap`` of the angle between rays; see
-:mod:`jaxpark.shield`); ``reward.shield`` is charged for each such decision. Every path that drives the car (``step``,
-:func:`advance_held`, the trainers, :func:`jaxpark.trajectory.make_rollout`) goes through it.
+:mod:`jaxpark.shield`); ``reward.shield`` is charged for each such decision. Every path that
+drives the car (``step``, :func:`advance_held`, the trainers,
+:func:`jaxpark.trajectory.make_rollout`) goes through it.
 
 Dense scans: the LiDAR casts ``scan_rays = max(n_rays, lidar_rays, shield_rays if shield)`` rays,
 all of them in ``info["lidar"]``. The shield checks ``max(n_rays, shield_rays)`` of them, evenly
 spaced (all of them unless ``lidar_rays`` is larger). The observation keeps ``n_rays`` of
 them (:func:`reduce_scan`): by default every ``scan_rays / n_rays``-th, the same directions as
 without the dense scan; with ``lidar_reduce="min"`` the nearest return of each sector, so small
-obstacles between the observed directions (0.3 m cones are 0.6 m wide gaps apart at 3 m with 32
-rays) are still seen.
+obstacles between the observed directions are still seen (with 32 rays, neighbouring rays are
+0.6 m apart at 3 m, twice a cone's width).
 """
 
 from __future__ import annotations
