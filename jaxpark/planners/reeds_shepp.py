@@ -407,11 +407,7 @@ def shortest_length(starts, goals, radius: float) -> np.ndarray:
                 for a, b in zip(starts, goals)]
         return (np.array(best, dtype=np.float64) * radius).reshape(batch)
 
-    # Goal in each start's frame, normalised to a unit radius: [N].
-    dx, dy = goals[:, 0] - starts[:, 0], goals[:, 1] - starts[:, 1]
-    c0, s0 = np.cos(starts[:, 2]), np.sin(starts[:, 2])
-    x, y = (c0 * dx + s0 * dy) / radius, (-s0 * dx + c0 * dy) / radius
-    phi = goals[:, 2] - starts[:, 2]
+    x, y, phi = _unit_goals(starts, goals, radius, np)
     best = np.concatenate([
         _shortest_unit(x[i : i + _CHUNK], y[i : i + _CHUNK], phi[i : i + _CHUNK])
         for i in range(0, len(x), _CHUNK)
@@ -419,18 +415,27 @@ def shortest_length(starts, goals, radius: float) -> np.ndarray:
     return (best * radius).reshape(batch)
 
 
-def _shortest_unit(x, y, phi) -> np.ndarray:
-    """Shortest unit-radius lengths ``[n]`` for normalised goals ``[n]``, all words at once."""
-    # The eight symmetric goals, stacked: five arrays [8, n].
-    goals = _variant_goals(x, y, phi, np.sin(phi), np.cos(phi))
-    stacked = [np.stack(parts) for parts in zip(*goals)]
-    best = np.full(x.shape, np.inf)
+def _unit_goals(starts, goals, radius, xp):
+    """Each goal ``[..., 3]`` in its start's frame, divided by the radius: ``(x, y, phi)``,
+    arrays of the batch shape (``xp``: numpy or jax.numpy)."""
+    dx, dy = goals[..., 0] - starts[..., 0], goals[..., 1] - starts[..., 1]
+    c0, s0 = xp.cos(starts[..., 2]), xp.sin(starts[..., 2])
+    return (c0 * dx + s0 * dy) / radius, (-s0 * dx + c0 * dy) / radius, goals[..., 2] - starts[..., 2]
+
+
+def _shortest_unit(x, y, phi, xp=np, ops=_NUMPY):
+    """Shortest unit-radius lengths for normalised goals (arrays of one shape), all words at
+    once, with array module ``xp`` and formula back end ``ops``."""
+    # The eight symmetric goals, stacked: five arrays [8, ...].
+    goals = _variant_goals(x, y, phi, xp.sin(phi), xp.cos(phi))
+    stacked = [xp.stack(parts) for parts in zip(*goals)]
+    best = xp.full(x.shape, xp.inf, x.dtype)
     for base in _BASES:
-        res = base.solve(*(a[: base.n_variants] for a in stacked), _NUMPY)
+        res = base.solve(*(a[: base.n_variants] for a in stacked), ops)
         if res is not None:
             ok, segs = res
-            total = sum(np.abs(d) for d in segs)
-            best = np.minimum(best, np.where(ok, total, np.inf).min(axis=0))
+            total = sum(xp.abs(d) for d in segs)
+            best = xp.minimum(best, xp.where(ok, total, xp.inf).min(axis=0))
     return best
 
 
@@ -450,19 +455,8 @@ def shortest_length_jax(starts, goals, radius):
     """
     import jax.numpy as jnp
 
-    ops = _jax_ops()
-    starts, goals = jnp.asarray(starts), jnp.asarray(goals)
-    dx, dy = goals[..., 0] - starts[..., 0], goals[..., 1] - starts[..., 1]
-    c0, s0 = jnp.cos(starts[..., 2]), jnp.sin(starts[..., 2])
-    x, y = (c0 * dx + s0 * dy) / radius, (-s0 * dx + c0 * dy) / radius
-    phi = goals[..., 2] - starts[..., 2]
-    stacked = [jnp.stack(parts) for parts in zip(*_variant_goals(x, y, phi, jnp.sin(phi), jnp.cos(phi)))]
-    best = jnp.full(x.shape, jnp.inf, x.dtype)
-    for base in _BASES:
-        ok, segs = base.solve(*(a[: base.n_variants] for a in stacked), ops)
-        total = sum(jnp.abs(d) for d in segs)
-        best = jnp.minimum(best, jnp.where(ok, total, jnp.inf).min(axis=0))
-    return best * radius
+    x, y, phi = _unit_goals(jnp.asarray(starts), jnp.asarray(goals), radius, jnp)
+    return _shortest_unit(x, y, phi, jnp, _jax_ops()) * radius
 
 
 def _segment_end(x: float, y: float, yaw: float, curvature: float, d: float):
