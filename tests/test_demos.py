@@ -154,6 +154,12 @@ def test_mixed_batch_and_bc_weight(built):
     assert batch["obs"].shape == (16, PARAMS.obs_dim) and int(jnp.sum(batch["demo"])) == sac.demo_rows(cfg) == 4
     assert float(batch["bc_weight"]) == pytest.approx(1.0)
     assert float(sac.bc_weight(cfg, jnp.asarray(500))) == pytest.approx(0.0)
+    # n-step replay rows: the demonstration rows stay one-step (discount gamma).
+    n_cfg = dataclasses.replace(cfg, n_step=3, num_envs=2)
+    n_batch = sac._mixed_batch(n_cfg, buffer, demos, jax.random.PRNGKey(0), jnp.asarray(50))
+    demo = np.asarray(n_batch["demo"])
+    np.testing.assert_allclose(np.asarray(n_batch["discount"])[demo], cfg.gamma)
+    assert "discount" not in batch
 
 
 def test_sac_bc_term_by_hand():

@@ -125,6 +125,62 @@ def test_replay_wraps_around_and_samples_filled_rows():
     assert rb.sample(rb.add(half, {"o": jnp.ones((2, 3))}), jax.random.PRNGKey(0), 2)["o"].dtype == jnp.float32
 
 
+def test_n_step_returns_against_episodes():
+    """Two lots, eight collection steps into a 12-row buffer (the first two steps overwritten).
+    Lot 0: an episode terminated at t=2, a reset row at t=3, an episode running from t=4. Lot 1:
+    an episode truncated at t=3, a reset row at t=4, an episode running from t=5. Every sampled
+    row must hold the discounted sum over the rest of its own episode, at most n rewards and none
+    beyond the newest step written."""
+    n, gamma, stride, steps = 3, 0.5, 2, 8
+    episodes = {0: [[0, 1, 2], [4, 5, 6, 7]], 1: [[0, 1, 2, 3], [5, 6, 7]]}
+    terminated_at = {(0, 2)}
+    reward = lambda lot, t: 1.0 + t + 10.0 * lot
+    episode_of = {(lot, t): ep for lot, eps in episodes.items() for ep in eps for t in ep}
+    buf = rb.init({"obs": jnp.zeros((1,)), "reward": jnp.zeros(()), "next_obs": jnp.zeros((1,)),
+                   "terminated": jnp.zeros((), bool), "valid": jnp.zeros((), bool)}, 12)
+    for t in range(steps):
+        ids = jnp.array([[100.0 * lot + t] for lot in range(stride)])
+        buf = rb.add(buf, {"obs": ids, "next_obs": ids + 0.5,
+                           "reward": jnp.array([reward(lot, t) for lot in range(stride)]),
+                           "terminated": jnp.array([(lot, t) in terminated_at for lot in range(stride)]),
+                           "valid": jnp.array([(lot, t) in episode_of for lot in range(stride)])})
+    batch = jax.jit(rb.sample_n_step, static_argnums=(2, 3, 4, 5))(buf, jax.random.PRNGKey(0), 400, n, stride, gamma)
+    seen = set()
+    for i in range(400):
+        lot, t = divmod(int(batch["obs"][i, 0]), 100)
+        seen.add((lot, t))
+        if (lot, t) not in episode_of:  # a reset row: weighted out by valid, nothing to check
+            assert not bool(batch["valid"][i])
+            continue
+        ep = episode_of[(lot, t)]
+        rest = [u for u in ep if u >= t][:n]
+        want = sum(gamma ** k * reward(lot, u) for k, u in enumerate(rest))
+        assert float(batch["reward"][i]) == pytest.approx(want), (lot, t)
+        assert float(batch["discount"][i]) == pytest.approx(gamma ** len(rest)), (lot, t)
+        assert float(batch["next_obs"][i, 0]) == 100.0 * lot + rest[-1] + 0.5, (lot, t)
+        assert bool(batch["terminated"][i]) == ((lot, rest[-1]) in terminated_at), (lot, t)
+    assert seen == {(lot, t) for lot in range(stride) for t in range(2, steps)}  # t = 0, 1 overwritten
+    with pytest.raises(ValueError, match="multiple of the stride"):
+        rb.sample_n_step(buf, jax.random.PRNGKey(0), 4, n, 5, gamma)
+
+
+def test_n_step_targets_train_and_bad_values_raise():
+    cfg = dataclasses.replace(TINY, n_step=3)
+    trainer = sac.make_trainer(cfg)
+    ts = trainer.init(jax.random.PRNGKey(0))
+    ts, metrics = trainer.train_chunk(ts, trainer.iters_per_chunk)
+    ts, metrics = trainer.train_chunk(ts, trainer.iters_per_chunk)
+    assert np.isfinite(float(metrics["critic_loss"])) and float(metrics["critic_loss"]) > 0.0
+    batch = sac._mixed_batch(cfg, ts.buffer, None, jax.random.PRNGKey(1), ts.step)
+    m = np.log(np.asarray(batch["discount"])) / np.log(0.99)  # rewards summed per row
+    np.testing.assert_allclose(m, np.round(m), atol=1e-3)
+    assert set(np.round(m).astype(int).tolist()) <= {1, 2, 3} and 3 in np.round(m)
+    with pytest.raises(ValueError, match="n_step"):
+        sac.make_trainer(dataclasses.replace(TINY, n_step=0))
+    with pytest.raises(ValueError, match="multiple of num_envs"):
+        sac.make_trainer(dataclasses.replace(TINY, n_step=2, buffer_size=250))
+
+
 def test_walk_start_is_free_and_near_the_spot():
     env = jaxpark.make("perpendicular", lidar_noise=0.0)
     case = env.sample_lot(jax.random.key(3))

@@ -122,6 +122,7 @@ class TrainConfig:
     learning_starts: int = 10_000       # env steps of uniform random actions before learning
     updates_per_step: int = 8           # gradient steps per collection step (of num_envs decisions)
     action_repeat: int = 1              # env steps each action is held: one decision every k * dt
+    n_step: int = 1                     # rewards summed per replay target (cut at episode ends)
     grad_clip: float = 10.0
     log_every: int = 16_384             # env steps per jitted chunk (progress bar granularity)
     eval_every: int = 65_536
@@ -147,6 +148,11 @@ def check_train_config(config: TrainConfig) -> None:
             raise ValueError(f"{key} must be >= 1, got {getattr(config, key)}")
     if config.updates_per_step < 0:
         raise ValueError(f"updates_per_step must be >= 0, got {config.updates_per_step}")
+    if config.n_step < 1:
+        raise ValueError(f"n_step must be >= 1, got {config.n_step}")
+    if config.n_step > 1 and config.buffer_size % config.num_envs:
+        raise ValueError(f"buffer_size ({config.buffer_size}) must be a multiple of num_envs ({config.num_envs}) "
+                         f"for n_step > 1: a lot's transitions sit num_envs rows apart")
     if not 0.0 < config.gamma <= 1.0:
         raise ValueError(f"gamma must be in (0, 1], got {config.gamma}")
 

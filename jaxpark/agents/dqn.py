@@ -202,7 +202,7 @@ def make_update(double: bool | None):
         next_t = net.apply(target["q"], batch["next_obs"])
         next_o = net.apply(params["q"], batch["next_obs"]) if use_double else next_t
         y = jax.lax.stop_gradient(q_target(batch["reward"], batch["terminated"], next_t, next_o,
-                                           config.gamma, use_double))
+                                           batch.get("discount", config.gamma), use_double))
         action = batch["action"].astype(jnp.int32)
 
         def loss_fn(q_params):

@@ -7,6 +7,9 @@ transitions at ``pos`` (wrapping around and overwriting the oldest), :func:`samp
 ``batch_size`` indices uniformly from the filled part. Rows flagged invalid (e.g. the reset
 transition out of a done state) are still written, so the write pattern stays static; the
 learner weighs them out with the ``valid`` field.
+
+:func:`sample_n_step` reads n-step transitions out of a buffer that ``add`` fed ``stride`` lots
+at a time (one row per lot per collection step): a lot's next transition sits ``stride`` rows on.
 """
 
 from __future__ import annotations
@@ -69,3 +72,41 @@ def sample(buffer: ReplayBuffer, key, batch_size: int) -> Any:
         return x.astype(jnp.float32) if jnp.issubdtype(x.dtype, jnp.floating) else x
 
     return jax.tree_util.tree_map(take, buffer.data)
+
+
+def sample_n_step(buffer: ReplayBuffer, key, batch_size: int, n: int, stride: int, gamma: float) -> Any:
+    """``batch_size`` n-step transitions: :func:`sample`'s rows with ``reward`` replaced by the
+    discounted sum of up to ``n`` rewards of the same lot, ``next_obs`` and ``terminated`` taken from
+    the last of them, and a ``discount`` f32[B] (``gamma ** m`` for the ``m`` rewards summed).
+
+    The buffer must have been filled ``stride`` rows per :func:`add` (one per lot), with a capacity
+    that is a multiple of ``stride``. The sum stops early, bootstrapping from the last state reached,
+    at a termination, at the end of an episode (the next row of the lot is an invalid reset row)
+    and at the newest row written. Entropy bonuses of the intermediate steps are not added (the
+    usual n-step SAC simplification).
+    """
+    if n < 1:
+        raise ValueError(f"n-step length must be >= 1, got {n}")
+    if buffer.capacity % stride:
+        raise ValueError(f"replay capacity {buffer.capacity} is not a multiple of the stride {stride}")
+    idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buffer.size, 1))
+    offsets = stride * jnp.arange(n)
+    rows = (idx[:, None] + offsets[None, :]) % buffer.capacity                    # [B, n]
+    ahead = (buffer.pos - 1 - idx) % buffer.capacity                              # rows written after idx
+    data = buffer.data
+    reachable = data["valid"][rows] & (offsets[None, :] <= ahead[:, None])
+    after_running = jnp.concatenate([jnp.ones((batch_size, 1), bool), ~data["terminated"][rows[:, :-1]]], axis=1)
+    step_ok = (reachable & after_running).at[:, 0].set(True)
+    included = jnp.cumprod(step_ok, axis=1).astype(bool)                         # a prefix of each row
+    m = jnp.sum(included, axis=1)                                                 # >= 1
+    powers = jnp.asarray(gamma, jnp.float32) ** jnp.arange(n, dtype=jnp.float32)
+    reward = jnp.sum(jnp.where(included, data["reward"][rows].astype(jnp.float32) * powers, 0.0), axis=1)
+    last = rows[jnp.arange(batch_size), m - 1]
+
+    def take(d, at):
+        x = d[at]
+        return x.astype(jnp.float32) if jnp.issubdtype(x.dtype, jnp.floating) else x
+
+    batch = jax.tree_util.tree_map(lambda d: take(d, idx), data)
+    return {**batch, "reward": reward, "next_obs": take(data["next_obs"], last),
+            "terminated": data["terminated"][last], "discount": jnp.asarray(gamma, jnp.float32) ** m}

@@ -12,7 +12,8 @@ tanh-squashed Gaussian policy, automatic entropy tuning of ``log alpha`` toward 
 
 ``mean_w`` averages over the rows flagged ``valid``. With demonstrations (``config.demos``) the
 batch carries ``demo`` flags and ``L_pi`` gains ``bc_weight * mean_demo |tanh(mu(s)) - a|^2``
-(behaviour cloning of the demonstrated action). Termination (success or collision) stops the
+(behaviour cloning of the demonstrated action). With ``config.n_step > 1`` the replay rows carry
+m-step returns (``m <= n_step``, cut at episode ends) and ``gamma`` becomes ``gamma ** m``. Termination (success or collision) stops the
 bootstrap; truncation at ``max_steps`` does not (the env keeps ``terminated`` apart). The reset
 transition out of a done state is stored with ``valid = False`` and never learnt from.
 
@@ -117,7 +118,8 @@ def sac_explore(config: TrainConfig, agent, obs, key, uniform):
 
 
 def soft_target(reward, terminated, next_q, next_logp, alpha, gamma):
-    """``y = r + gamma (1 - terminated) (min_i next_q_i - alpha next_logp)``; next_q is ``[2, B]``."""
+    """``y = r + gamma (1 - terminated) (min_i next_q_i - alpha next_logp)``; next_q is ``[2, B]``;
+    ``gamma`` may be per row (``gamma ** m`` after an m-step return)."""
     return reward + gamma * (1.0 - terminated.astype(jnp.float32)) * (jnp.min(next_q, axis=0) - alpha * next_logp)
 
 
@@ -134,7 +136,8 @@ def sac_losses(config: TrainConfig, params, target_params, log_alpha, batch, key
     mean_n, log_std_n = actor.apply(params["actor"], batch["next_obs"])
     a_next, logp_next = squash_sample(mean_n, log_std_n, k_next)
     next_q = critic.apply(target_params["critic"], batch["next_obs"], a_next)
-    y = jax.lax.stop_gradient(soft_target(batch["reward"], batch["terminated"], next_q, logp_next, alpha, config.gamma))
+    discount = batch.get("discount", config.gamma)  # gamma ** m for an m-step return
+    y = jax.lax.stop_gradient(soft_target(batch["reward"], batch["terminated"], next_q, logp_next, alpha, discount))
 
     def critic_loss(critic_params):
         q = critic.apply(critic_params, batch["obs"], batch["action"])
@@ -393,15 +396,25 @@ def _flag_demo_rows(config: TrainConfig, batch, demo, step):
     return {**batch, "demo": demo, "bc_weight": bc_weight(config, step)}
 
 
+def _replay_batch(config: TrainConfig, buffer, key, batch_size: int):
+    """``batch_size`` rows of the run's own replay: one-step, or ``config.n_step``-step returns
+    (with their ``discount``) when ``n_step > 1``."""
+    if config.n_step == 1:
+        return rb.sample(buffer, key, batch_size)
+    return rb.sample_n_step(buffer, key, batch_size, config.n_step, config.num_envs, config.gamma)
+
+
 def _mixed_batch(config: TrainConfig, buffer, demos, key, step):
     """A batch of ``batch_size`` rows: :func:`demo_rows` from the demonstrations (flagged ``demo``),
     the rest from the replay buffer; without demonstrations, a plain replay batch."""
     if demos is None:
-        return rb.sample(buffer, key, config.batch_size)
+        return _replay_batch(config, buffer, key, config.batch_size)
     k_own, k_demo = jax.random.split(key)
     n_demo = demo_rows(config)
-    own = rb.sample(buffer, k_own, config.batch_size - n_demo)
+    own = _replay_batch(config, buffer, k_own, config.batch_size - n_demo)
     demo = rb.sample(demos.buffer, k_demo, n_demo)
+    if "discount" in own:  # demonstration rows stay one-step
+        demo = {**demo, "discount": jnp.full((n_demo,), config.gamma, jnp.float32)}
     batch = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b.astype(a.dtype)]), own, demo)
     flag = jnp.arange(config.batch_size) >= config.batch_size - n_demo
     return _flag_demo_rows(config, batch, flag, step)
