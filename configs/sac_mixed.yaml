@@ -7,10 +7,10 @@ seed: 0
 # The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
 # whichever comes first, total_steps or time_limit_s (below). Beside another training on the 2
 # cores a perpendicular run makes ~2 700 env steps/s (two per decision, ~170 gradient steps/s).
-# The shipped policy policies/sac_mixed is this config's run up to its best 64-lot evaluation:
-# 5646720 env steps in 1701 s here (the 29-minute run went on to 5.88 M env steps; another
-# training shared the 2 cores). total_steps makes it reproducible by step count.
-total_steps: 5646720
+# The shipped policy policies/sac_mixed is this config's final policy of a 29-minute run with
+# the 2 cores to itself: 10787520 env steps in 1742 s (~7 000 env steps/s; beside a second
+# training the same run made 5.88 M). total_steps makes it reproducible by step count.
+total_steps: 10787520
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -71,7 +71,8 @@ env:
     # Measured (29-minute runs beside a second training, strict on 1000 fresh lots at each run's
     # best 64-lot evaluation): 49.7 % with none of the three changes (the previous shipped run);
     # sector minima 48.6 %; sector minima and action_repeat 3 50.1 %; Reeds-Shepp shaping alone
-    # 51.4 %; all three 58.2 % (and 50 % of the 20 case files, against 40 %).
+    # 51.4 %; all three 58.2 % (and 50 % of the 20 case files, against 40 %). All three, with
+    # the 2 cores to itself (10.8 M env steps): 64.1 % (60 % of the case files).
     progress: 0.0
     rs_progress: 1.0
 demos:
