@@ -8,9 +8,9 @@ seed: 0
 # whichever comes first, total_steps or time_limit_s (below). Beside another training on the 2
 # cores a perpendicular run makes ~2 700 env steps/s (two per decision, ~170 gradient steps/s).
 # The shipped policy policies/sac_mixed is this config's final policy of a 29-minute run with
-# the 2 cores to itself: 10787520 env steps in 1742 s (~7 000 env steps/s; beside a second
-# training the same run made 5.88 M). total_steps makes it reproducible by step count.
-total_steps: 10787520
+# the 2 cores to itself: 10085760 env steps in 1742 s (~6 500 env steps/s; beside a second
+# training the same config makes ~2 600). total_steps makes it reproducible by step count.
+total_steps: 10085760
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -37,6 +37,12 @@ updates_per_step: 4             # 4 gradient steps per 32 decisions
 # DEPARTURE for mixed: one decision every 3 env steps (0.3 s), measured together with the
 # Reeds-Shepp shaping and the sector minima below.
 action_repeat: 3
+# DEPARTURE: 3-step returns (n_step; the replay sums up to 3 rewards of a lot, cut at episode
+# ends, and bootstraps with gamma**m). Measured, 29-minute runs with the 2 cores to themselves,
+# strict on 1000 fresh lots of the final policies: 64.1 % with 1-step targets (10.79 M env
+# steps), 68.5 % with 3-step (10.09 M); their 64-lot evaluations from 4 M env steps on averaged
+# 50 % and 57 %.
+n_step: 3
 grad_clip: 10.0
 log_every: 16384
 eval_every: 131072
@@ -72,7 +78,8 @@ env:
     # best 64-lot evaluation): 49.7 % with none of the three changes (the previous shipped run);
     # sector minima 48.6 %; sector minima and action_repeat 3 50.1 %; Reeds-Shepp shaping alone
     # 51.4 %; all three 58.2 % (and 50 % of the 20 case files, against 40 %). All three, with
-    # the 2 cores to itself (10.8 M env steps): 64.1 % (60 % of the case files).
+    # the 2 cores to itself (10.8 M env steps): 64.1 % (60 % of the case files); and with
+    # n_step 3, 68.5 % (60 %).
     progress: 0.0
     rs_progress: 1.0
 demos:
