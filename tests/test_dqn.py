@@ -146,6 +146,11 @@ def test_update_uses_the_right_target(algo):
     b2 = _batch(6, jax.random.PRNGKey(2), valid=(True, False, True))
     _, m2 = update(cfg, agent, b2, jax.random.PRNGKey(3))
     assert float(m2["target"]) == pytest.approx(want[[0, 2]].mean(), rel=1e-5)
+    # n-step rows bootstrap with their own discount (gamma ** m), not gamma.
+    discount = jnp.array([0.9, 0.81, 0.729])
+    _, m3 = update(cfg, agent, {**batch, "discount": discount}, jax.random.PRNGKey(3))
+    want3 = np.asarray(R) + np.asarray(discount) * (1.0 - np.asarray(TERM)) * boot
+    assert float(m3["target"]) == pytest.approx(want3.mean(), rel=1e-5)
 
 
 def test_ddqn_is_double_regardless_of_flag_and_mse_loss():

@@ -30,6 +30,8 @@ Learning. One gradient step on a batch ``(s, a, r, s', terminated, valid)``::
     DDQN:  y = r + gamma * (1 - terminated) * Q_target(s', argmax_a' Q_online(s', a'))
     L = mean_w loss(Q_online(s, a) - y)                       loss: Huber(delta) or 1/2 x^2
 
+With ``config.n_step > 1`` the replay rows carry m-step returns and ``gamma`` becomes their
+``gamma ** m`` (:func:`jaxpark.agents.replay.sample_n_step`).
 Termination (success or collision) stops the bootstrap, truncation at ``max_steps`` does not
 (the trainer stores ``terminated``, not ``done``); rows flagged ``valid = False`` (the reset
 transitions) are weighed out. The target net is copied every ``target_period`` gradient steps

@@ -66,12 +66,13 @@ def sample(buffer: ReplayBuffer, key, batch_size: int) -> Any:
     returns row 0 (zeros); callers gate learning on ``size``.
     """
     idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buffer.size, 1))
+    return jax.tree_util.tree_map(lambda d: _take(d, idx), buffer.data)
 
-    def take(d):
-        x = d[idx]
-        return x.astype(jnp.float32) if jnp.issubdtype(x.dtype, jnp.floating) else x
 
-    return jax.tree_util.tree_map(take, buffer.data)
+def _take(leaf, rows):
+    """``leaf[rows]``, float leaves widened to float32 (observations may be stored as float16)."""
+    x = leaf[rows]
+    return x.astype(jnp.float32) if jnp.issubdtype(x.dtype, jnp.floating) else x
 
 
 def sample_n_step(buffer: ReplayBuffer, key, batch_size: int, n: int, stride: int, gamma: float) -> Any:
@@ -102,11 +103,6 @@ def sample_n_step(buffer: ReplayBuffer, key, batch_size: int, n: int, stride: in
     powers = jnp.asarray(gamma, jnp.float32) ** jnp.arange(n, dtype=jnp.float32)
     reward = jnp.sum(jnp.where(included, data["reward"][rows].astype(jnp.float32) * powers, 0.0), axis=1)
     last = rows[jnp.arange(batch_size), m - 1]
-
-    def take(d, at):
-        x = d[at]
-        return x.astype(jnp.float32) if jnp.issubdtype(x.dtype, jnp.floating) else x
-
-    batch = jax.tree_util.tree_map(lambda d: take(d, idx), data)
-    return {**batch, "reward": reward, "next_obs": take(data["next_obs"], last),
+    batch = jax.tree_util.tree_map(lambda d: _take(d, idx), data)
+    return {**batch, "reward": reward, "next_obs": _take(data["next_obs"], last),
             "terminated": data["terminated"][last], "discount": jnp.asarray(gamma, jnp.float32) ** m}

@@ -13,9 +13,10 @@ tanh-squashed Gaussian policy, automatic entropy tuning of ``log alpha`` toward 
 ``mean_w`` averages over the rows flagged ``valid``. With demonstrations (``config.demos``) the
 batch carries ``demo`` flags and ``L_pi`` gains ``bc_weight * mean_demo |tanh(mu(s)) - a|^2``
 (behaviour cloning of the demonstrated action). With ``config.n_step > 1`` the replay rows carry
-m-step returns (``m <= n_step``, cut at episode ends) and ``gamma`` becomes ``gamma ** m``. Termination (success or collision) stops the
-bootstrap; truncation at ``max_steps`` does not (the env keeps ``terminated`` apart). The reset
-transition out of a done state is stored with ``valid = False`` and never learnt from.
+m-step returns (``m <= n_step``, cut at episode ends) and ``gamma`` becomes ``gamma ** m``.
+Termination (success or collision) stops the bootstrap; truncation at ``max_steps`` does not
+(the env keeps ``terminated`` apart). The reset transition out of a done state is stored with
+``valid = False`` and never learnt from.
 
 The trainer (:func:`make_trainer`, :func:`make_train`) is algorithm-agnostic: an
 :class:`Algorithm` bundles pure ``init / explore / update / policy / export`` functions, and one
