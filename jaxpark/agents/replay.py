@@ -103,6 +103,7 @@ def sample_n_step(buffer: ReplayBuffer, key, batch_size: int, n: int, stride: in
     powers = jnp.asarray(gamma, jnp.float32) ** jnp.arange(n, dtype=jnp.float32)
     reward = jnp.sum(jnp.where(included, data["reward"][rows].astype(jnp.float32) * powers, 0.0), axis=1)
     last = rows[jnp.arange(batch_size), m - 1]
-    batch = jax.tree_util.tree_map(lambda d: _take(d, idx), data)
+    replaced = ("reward", "next_obs", "terminated")  # taken from the rows summed, not gathered at idx
+    batch = {k: jax.tree_util.tree_map(lambda d: _take(d, idx), v) for k, v in data.items() if k not in replaced}
     return {**batch, "reward": reward, "next_obs": _take(data["next_obs"], last),
             "terminated": data["terminated"][last], "discount": jnp.asarray(gamma, jnp.float32) ** m}
