@@ -28,7 +28,10 @@ obs_dtype: float16              # halves the buffer; observations are O(1) numbe
 # With demonstrations the pretrained actor explores from the start; 2000 random steps only
 # seed the buffer (10000 without them).
 learning_starts: 2000
-updates_per_step: 4             # 4 gradient steps per 32 decisions
+# 4 gradient steps per 32 decisions. Measured on mixed (29 minutes alone, n_step 3, 1000 fresh
+# lots): 8 make 2 800 env steps/s instead of 6 500 and reach 59.0 % (4.34 M env steps); 2 make
+# 10 000 but their 64-lot evaluations trailed (stopped at 20 min).
+updates_per_step: 4
 # One decision every 2 env steps (0.2 s), each action held for both: the same gradient steps
 # cover twice the driving, and an episode is half as many decisions for gamma to bridge.
 # Measured on perpendicular, sharing the 2 cores with a second training: 87.3 % strict on 1000
@@ -41,7 +44,7 @@ action_repeat: 3
 # ends, and bootstraps with gamma**m). Measured, 29-minute runs with the 2 cores to themselves,
 # strict on 1000 fresh lots of the final policies: 64.1 % with 1-step targets (10.79 M env
 # steps), 68.5 % with 3-step (10.09 M); their 64-lot evaluations from 4 M env steps on averaged
-# 50 % and 57 %.
+# 50 % and 57 %. n_step 5: 65.2 % (9.76 M env steps).
 n_step: 3
 grad_clip: 10.0
 log_every: 16384
