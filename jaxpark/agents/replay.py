@@ -65,8 +65,13 @@ def sample(buffer: ReplayBuffer, key, batch_size: int) -> Any:
     Float leaves stored in a narrower dtype come back as float32. Sampling an empty buffer
     returns row 0 (zeros); callers gate learning on ``size``.
     """
-    idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buffer.size, 1))
+    idx = _draw(buffer, key, batch_size)
     return jax.tree_util.tree_map(lambda d: _take(d, idx), buffer.data)
+
+
+def _draw(buffer: ReplayBuffer, key, batch_size: int):
+    """``i32[batch_size]`` row indices drawn uniformly (with replacement) from the filled rows."""
+    return jax.random.randint(key, (batch_size,), 0, jnp.maximum(buffer.size, 1))
 
 
 def _take(leaf, rows):
@@ -90,7 +95,7 @@ def sample_n_step(buffer: ReplayBuffer, key, batch_size: int, n: int, stride: in
         raise ValueError(f"n-step length must be >= 1, got {n}")
     if buffer.capacity % stride:
         raise ValueError(f"replay capacity {buffer.capacity} is not a multiple of the stride {stride}")
-    idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buffer.size, 1))
+    idx = _draw(buffer, key, batch_size)
     offsets = stride * jnp.arange(n)
     rows = (idx[:, None] + offsets[None, :]) % buffer.capacity                    # [B, n]
     ahead = (buffer.pos - 1 - idx) % buffer.capacity                              # rows written after idx
@@ -100,10 +105,12 @@ def sample_n_step(buffer: ReplayBuffer, key, batch_size: int, n: int, stride: in
     step_ok = (reachable & after_running).at[:, 0].set(True)
     included = jnp.cumprod(step_ok, axis=1).astype(bool)                         # a prefix of each row
     m = jnp.sum(included, axis=1)                                                 # >= 1
-    powers = jnp.asarray(gamma, jnp.float32) ** jnp.arange(n, dtype=jnp.float32)
+    gamma = jnp.asarray(gamma, jnp.float32)
+    powers = gamma ** jnp.arange(n, dtype=jnp.float32)
     reward = jnp.sum(jnp.where(included, data["reward"][rows].astype(jnp.float32) * powers, 0.0), axis=1)
     last = rows[jnp.arange(batch_size), m - 1]
-    replaced = ("reward", "next_obs", "terminated")  # taken from the rows summed, not gathered at idx
-    batch = {k: jax.tree_util.tree_map(lambda d: _take(d, idx), v) for k, v in data.items() if k not in replaced}
+    # reward, next_obs and terminated come from the rows summed; the rest is gathered at idx.
+    rest = {k: v for k, v in data.items() if k not in ("reward", "next_obs", "terminated")}
+    batch = jax.tree_util.tree_map(lambda d: _take(d, idx), rest)
     return {**batch, "reward": reward, "next_obs": _take(data["next_obs"], last),
-            "terminated": data["terminated"][last], "discount": jnp.asarray(gamma, jnp.float32) ** m}
+            "terminated": data["terminated"][last], "discount": gamma ** m}
