@@ -10,6 +10,8 @@ Writes into ``--out`` (default ``runs/<algo>_<scenario>``):
   ``keep_checkpoints`` kept); ``policy/`` (the final policy, for ``jaxpark.policies.load_policy``);
   ``policy_best/`` (the policy of the best evaluation so far, its score in ``policy.json`` as
   ``eval_strict_success``: off-policy agents, DQN above all, swing between evaluations).
+  With ``policy_avg`` (SAC) ``policy/`` is the averaged actor and ``policy_online/`` the last
+  online one; ``metrics.jsonl`` then also carries the online actor's ``online_strict_success``.
 
 ``--resume`` continues from the last checkpoint in ``--out``. Ctrl-C saves a checkpoint and the
 policy, then exits cleanly (a second Ctrl-C aborts at once). A NaN or infinite loss stops the run
@@ -92,7 +94,7 @@ def main(argv=None) -> int:
     import yaml
     from tqdm import tqdm
 
-    from jaxpark.agents.sac import make_trainer
+    from jaxpark.agents.sac import make_trainer, online_actor
     from jaxpark.checkpoint import Checkpointer, export_policy
 
     try:
@@ -190,6 +192,9 @@ def main(argv=None) -> int:
 
     def evaluate(ts, metrics):
         ev = {k: float(v) for k, v in trainer.evaluate(trainer.algo.export(ts.agent), eval_key).items()}
+        if cfg.policy_avg > 0:
+            online = trainer.evaluate(online_actor(ts.agent), eval_key)
+            ev.update({f"online_{k}": float(online[k]) for k in ("strict_success", "collision_rate")})
         stats = {k: float(v) for k, v in ts.stats.items()}
         row = {"step": int(ts.step), "wall_s": round(wall(), 1), **ev,
                "alpha": float(metrics.get("alpha", math.nan)),
@@ -266,6 +271,9 @@ def main(argv=None) -> int:
     if status == 0:
         save(ts)
         path = export(ts)
+        if cfg.policy_avg > 0:
+            export_policy(os.path.join(out, "policy_online"), cfg.algo, {**cfg_dict, "policy_avg": 0.0},
+                          online_actor(ts.agent), {"step": int(ts.step), "wall_s": round(wall(), 1), "online": True})
         done = "interrupted" if stop["flag"] else "finished"
         print(f"{done} at env step {int(ts.step)} after {wall():.0f} s; checkpoint in {ckpt.directory}; policy in {path}", flush=True)
     ckpt.close()

@@ -109,6 +109,35 @@ def test_polyak_target():
     np.testing.assert_allclose(leaf(new["target_params"]["critic"]), expect, rtol=1e-6, atol=1e-7)
 
 
+def test_averaged_actor_is_a_mean_then_an_ema_and_is_what_ships():
+    cfg = dataclasses.replace(TINY, policy_avg=0.25)
+    agent = sac.sac_init(cfg, jax.random.PRNGKey(2), D)
+    plain = sac.sac_init(TINY, jax.random.PRNGKey(2), D)
+    upd = jax.jit(lambda a, k: sac.sac_update(cfg, a, _batch(), k))
+    leaf = lambda t: np.asarray(jax.tree_util.tree_leaves(t)[0], np.float64)
+    actors = []
+    for i in range(6):
+        agent, _ = upd(agent, jax.random.PRNGKey(i))
+        actors.append(leaf(agent["params"]["actor"]))
+    # rates 1, 1/2, 1/3, 1/4 (a plain mean of the first four actors), then 0.25 (an EMA)
+    expect = np.mean(actors[:4], axis=0)
+    for a in actors[4:]:
+        expect = 0.75 * expect + 0.25 * a
+    np.testing.assert_allclose(leaf(agent["target_params"]["actor_avg"]), expect, rtol=1e-5, atol=1e-6)
+    assert int(agent["target_params"]["actor_avg_n"]) == 6
+    assert sac.sac_export(agent) is agent["target_params"]["actor_avg"]
+    assert sac.online_actor(agent) is agent["params"]["actor"]
+    # The average never feeds back: the online update is the one without it.
+    new_plain, _ = sac.sac_update(TINY, plain, _batch(), jax.random.PRNGKey(0))
+    new_avg, _ = sac.sac_update(cfg, sac.sac_init(cfg, jax.random.PRNGKey(2), D), _batch(), jax.random.PRNGKey(0))
+    np.testing.assert_array_equal(leaf(new_plain["params"]["actor"]), leaf(new_avg["params"]["actor"]))
+    assert "actor_avg" not in new_plain["target_params"] and sac.sac_export(new_plain) is new_plain["params"]["actor"]
+    for bad, msg in ((dataclasses.replace(TINY, policy_avg=1.0), "policy_avg must be in"),
+                     (dataclasses.replace(TINY, algo="dqn", policy_avg=0.01), "SAC key")):
+        with pytest.raises(ValueError, match=msg):
+            sac.make_trainer(bad)
+
+
 def test_replay_wraps_around_and_samples_filled_rows():
     buf = rb.init({"x": jnp.zeros(()), "a": jnp.zeros((), jnp.int32)}, 5)
     buf = rb.add(buf, {"x": jnp.array([1.0, 2.0, 3.0]), "a": jnp.array([1, 2, 3])})

@@ -81,6 +81,20 @@ def test_train_outputs_and_resume(run_dir, capsys):
     assert [r["step"] for r in rows] == [64, 128, 192]
 
 
+def test_averaged_actor_ships_beside_the_online_one(run_dir, tmp_path):
+    from jaxpark import train
+    from jaxpark.policies import load_policy
+    out = tmp_path / "avg"
+    assert train.main(["--config", str(run_dir / "tiny.yaml"), "--out", str(out), "--no-progress",
+                       "--set", "policy_avg=0.1", "--set", "total_steps=64"]) == 0
+    row = json.loads((out / "metrics.jsonl").read_text().splitlines()[-1])
+    assert 0.0 <= row["online_strict_success"] <= 1.0 and 0.0 <= row["online_collision_rate"] <= 1.0
+    avg, online = load_policy(out / "policy"), load_policy(out / "policy_online")
+    assert avg.train_config.policy_avg == 0.1 and json.loads((out / "policy_online" / "policy.json").read_text())["online"]
+    obs = np.random.default_rng(0).normal(size=(5, avg.obs_dim)).astype(np.float32)
+    assert not np.allclose(avg.act(obs), online.act(obs))    # two different actors
+
+
 def test_evaluate_json(run_dir, tmp_path):
     import jaxpark
     from jaxpark import evaluate

@@ -116,6 +116,7 @@ class TrainConfig:
     target_entropy: float | None = None  # None: -|A|
     gamma: float = 0.99
     tau: float = 0.05
+    policy_avg: float = 0.0             # SAC: Polyak rate of the averaged actor that is evaluated and shipped; 0: off
     batch_size: int = 128
     buffer_size: int = 200_000
     obs_dtype: str = "float16"          # storage dtype of observations in the buffer
@@ -153,6 +154,10 @@ def check_train_config(config: TrainConfig) -> None:
     if config.n_step > 1 and config.buffer_size % config.num_envs:
         raise ValueError(f"buffer_size ({config.buffer_size}) must be a multiple of num_envs ({config.num_envs}) "
                          f"for n_step > 1: a lot's transitions sit num_envs rows apart")
+    if not 0.0 <= config.policy_avg < 1.0:
+        raise ValueError(f"policy_avg must be in [0, 1), got {config.policy_avg}")
+    if config.policy_avg > 0.0 and config.algo != "sac":
+        raise ValueError(f"policy_avg (an averaged actor) is a SAC key; algo {config.algo!r} does not use it, set it to 0")
     if not 0.0 < config.gamma <= 1.0:
         raise ValueError(f"gamma must be in (0, 1], got {config.gamma}")
 

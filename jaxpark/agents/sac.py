@@ -10,6 +10,12 @@ tanh-squashed Gaussian policy, automatic entropy tuning of ``log alpha`` toward 
     L_alpha = - log_alpha * mean_w (log pi(a~|s) + target_entropy)
     theta'  <- (1 - tau) theta' + tau theta
 
+With ``config.policy_avg = r > 0`` the agent also keeps a Polyak average of the actor,
+``phi_avg <- (1 - r_n) phi_avg + r_n phi`` with ``r_n = max(r, 1 / n)`` after the n-th update (a
+plain mean of the first ``1 / r`` actors, then an exponential one over the last ~``1 / r``). The
+online actor explores and is trained; the averaged one is evaluated and exported: one snapshot
+of a SAC actor swings between evaluations, and the average smooths that swing out.
+
 ``mean_w`` averages over the rows flagged ``valid``. With demonstrations (``config.demos``) the
 batch carries ``demo`` flags and ``L_pi`` gains ``bc_weight * mean_demo |tanh(mu(s)) - a|^2``
 (behaviour cloning of the demonstrated action). With ``config.n_step > 1`` the replay rows carry
@@ -104,8 +110,18 @@ def sac_init(config: TrainConfig, key, obs_dim: int, action_dim: int = ACTION_DI
     opt_states = {"actor": _optimizer(config, config.actor_lr).init(params["actor"]),
                   "critic": _optimizer(config, config.critic_lr).init(params["critic"]),
                   "alpha": optax.adam(config.alpha_lr).init(jnp.zeros(()))}
-    return {"params": params, "target_params": {"critic": params["critic"]}, "opt_states": opt_states,
+    target = {"critic": params["critic"]}
+    if config.policy_avg > 0.0:  # the averaged actor and how many actors it has seen
+        target.update(actor_avg=params["actor"], actor_avg_n=jnp.zeros((), jnp.int32))
+    return {"params": params, "target_params": target, "opt_states": opt_states,
             "log_alpha": jnp.log(jnp.asarray(config.init_alpha, jnp.float32))}
+
+
+def average_actor(config: TrainConfig, target, actor):
+    """``target`` with its averaged actor moved toward ``actor`` (see the module docstring)."""
+    n = target["actor_avg_n"] + 1
+    rate = jnp.maximum(config.policy_avg, 1.0 / n.astype(jnp.float32))
+    return {**target, "actor_avg": optax.incremental_update(actor, target["actor_avg"], rate), "actor_avg_n": n}
 
 
 def sac_explore(config: TrainConfig, agent, obs, key, uniform):
@@ -171,7 +187,9 @@ def sac_update(config: TrainConfig, agent, batch, key):
     ua, opt_a = optax.adam(config.alpha_lr).update(ga, opt["alpha"], log_alpha)
     new_critic = optax.apply_updates(params["critic"], uq)
     new_params = {"actor": optax.apply_updates(params["actor"], upi), "critic": new_critic}
-    new_target = {"critic": optax.incremental_update(new_critic, target["critic"], config.tau)}
+    new_target = {**target, "critic": optax.incremental_update(new_critic, target["critic"], config.tau)}
+    if config.policy_avg > 0.0:
+        new_target = average_actor(config, new_target, new_params["actor"])
     new_log_alpha = optax.apply_updates(log_alpha, ua)
     w = batch["valid"].astype(jnp.float32)
     metrics = {"critic_loss": lq, "actor_loss": lpi, "alpha_loss": la, "alpha": jnp.exp(new_log_alpha),
@@ -190,8 +208,18 @@ def sac_policy(config: TrainConfig):
     return act
 
 
+def sac_export(agent):
+    """The actor a run evaluates and ships: the averaged one with ``policy_avg``, else the online one."""
+    return agent["target_params"].get("actor_avg", agent["params"]["actor"])
+
+
+def online_actor(agent):
+    """The actor that explores and is trained (``sac_export`` differs from it with ``policy_avg``)."""
+    return agent["params"]["actor"]
+
+
 SAC = Algorithm(name="sac", init=sac_init, explore=sac_explore, update=sac_update, policy=sac_policy,
-                export=lambda agent: agent["params"]["actor"],
+                export=sac_export,
                 stored_action=lambda action_dim: jnp.zeros((action_dim,), jnp.float32))
 
 
@@ -565,4 +593,4 @@ def make_train(config: TrainConfig) -> Callable:
 
 __all__ = ["Algorithm", "SAC", "TrainingState", "Trainer", "make_trainer", "make_train", "soft_target",
            "sac_losses", "sac_update", "walk_start", "curriculum_case", "training_step", "make_eval",
-           "target_entropy", "bc_weight", "demo_rows"]
+           "target_entropy", "bc_weight", "demo_rows", "average_actor", "sac_export", "online_actor"]
