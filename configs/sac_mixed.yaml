@@ -7,10 +7,10 @@ seed: 0
 # The paper's budget (3e6 env steps) does not fit the 30-minute budget here; the run stops at
 # whichever comes first, total_steps or time_limit_s (below). Beside another training on the 2
 # cores a perpendicular run makes ~2 700 env steps/s (two per decision, ~170 gradient steps/s).
-# The shipped policy policies/sac_mixed is this config's final policy of a 29-minute run with
-# the 2 cores to itself: 10085760 env steps in 1742 s (~6 500 env steps/s; beside a second
-# training the same config makes ~2 600). total_steps makes it reproducible by step count.
-total_steps: 10085760
+# The shipped policy policies/sac_mixed is this config's final (averaged) policy of a 29-minute
+# run with the 2 cores to itself: 12191040 env steps in 1743 s (~7 000 env steps/s; beside a
+# second training the same config makes ~2 600). total_steps makes it reproducible by step count.
+total_steps: 12191040
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -22,6 +22,13 @@ init_alpha: 0.1
 target_entropy: null            # -|A| = -2
 gamma: 0.99
 tau: 0.05
+# DEPARTURE: the policy evaluated and shipped is a Polyak average of the online actor (rate
+# 1e-4 per gradient step, ~10 000 steps or ~40 s of training; jaxpark.agents.sac.average_actor).
+# The online actor explores and learns as before. Measured, 29-minute runs alone on the 2 cores,
+# strict on 1000 fresh lots, averaged against the online actor of the same run
+# (OUT/policy_online): seed 0 70.7 % vs 65.5 %, seed 1 70.2 % vs 69.1 %, seed 2 72.7 % vs 64.7 %;
+# on the 20 case files 65 / 50 / 55 % vs 60 / 70 / 60 %.
+policy_avg: 0.0001
 batch_size: 128
 buffer_size: 300000
 obs_dtype: float16              # halves the buffer; observations are O(1) numbers
@@ -82,7 +89,7 @@ env:
     # sector minima 48.6 %; sector minima and action_repeat 3 50.1 %; Reeds-Shepp shaping alone
     # 51.4 %; all three 58.2 % (and 50 % of the 20 case files, against 40 %). All three, with
     # the 2 cores to itself (10.8 M env steps): 64.1 % (60 % of the case files); and with
-    # n_step 3, 68.5 % (60 %).
+    # n_step 3, 68.5 % (60 %); with the averaged actor (policy_avg), 70.7 % (65 %).
     progress: 0.0
     rs_progress: 1.0
 demos:
