@@ -184,8 +184,10 @@ def main(argv=None) -> int:
         with open(progress_path, "w") as f:
             json.dump({"step": int(ts.step), "wall_s": wall()}, f)
 
-    def export(ts, name="policy", **extra):
-        return export_policy(os.path.join(out, name), cfg.algo, cfg_dict, trainer.algo.export(ts.agent),
+    def export(ts, name="policy", params=None, config=None, **extra):
+        """Writes ``OUT/name``: the exported actor of ``ts`` unless ``params`` is given."""
+        params = trainer.algo.export(ts.agent) if params is None else params
+        return export_policy(os.path.join(out, name), cfg.algo, cfg_dict if config is None else config, params,
                              {"step": int(ts.step), "wall_s": round(wall(), 1), **extra})
 
     best = {"strict": _best_eval(os.path.join(out, "policy_best")) if args.resume else -1.0}
@@ -272,8 +274,7 @@ def main(argv=None) -> int:
         save(ts)
         path = export(ts)
         if cfg.policy_avg > 0:
-            export_policy(os.path.join(out, "policy_online"), cfg.algo, {**cfg_dict, "policy_avg": 0.0},
-                          online_actor(ts.agent), {"step": int(ts.step), "wall_s": round(wall(), 1), "online": True})
+            export(ts, "policy_online", params=online_actor(ts.agent), config={**cfg_dict, "policy_avg": 0.0}, online=True)
         done = "interrupted" if stop["flag"] else "finished"
         print(f"{done} at env step {int(ts.step)} after {wall():.0f} s; checkpoint in {ckpt.directory}; policy in {path}", flush=True)
     ckpt.close()
