@@ -1,6 +1,6 @@
 """The parking environment: pure ``reset`` / ``step`` over :class:`State`, and a thin ``Env`` wrapper.
 
-Observation (``f32[obs_dim]``, ``obs_dim = 9 + n_rays + grid_size**2``), in this order:
+Observation (``f32[obs_dim]``, ``obs_dim = 9 + n_rays + grid_size**2 + 5 * track_moving``), in this order:
 
 ====================  =========================================================================
 slice                 content
@@ -12,7 +12,11 @@ slice                 content
 ``[6]``               distance footprint centre -> spot centre, / 10 m
 ``[7:9]``             spot length / car length, spot width / car width
 ``[9:9+R]``           LiDAR ranges / ``lidar_range`` (R = ``n_rays``)
-``[9+R:]``            ego occupancy grid (``grid_size x grid_size``, row-major, forward-major)
+``[9+R:9+R+G]``       ego occupancy grid (``grid_size x grid_size = G``, row-major, forward-major)
+``[9+R+G:]``          tracked moving obstacles (``track_moving = K`` rows of 5, nearest first):
+                      centre relative to the footprint centre in the car frame, / 10 m; ground
+                      velocity in the car frame, / ``max_speed``; 1 when the row holds an
+                      obstacle within ``lidar_range``, else the row is all 0
 ====================  =========================================================================
 
 Action: ``f32[2]`` in [-1, 1]: ``(steer, throttle)``; see :mod:`jaxpark.vehicle`. NaN components
@@ -50,6 +54,11 @@ them (:func:`reduce_scan`): by default every ``scan_rays / n_rays``-th, the same
 without the dense scan; with ``lidar_reduce="min"`` the nearest return of each sector, so small
 obstacles between the observed directions are still seen (with 32 rays, neighbouring rays are
 0.6 m apart at 3 m, twice a cone's width).
+
+Tracked moving obstacles (``EnvConfig.track_moving``, 0 by default): one LiDAR scan shows where a
+pedestrian is, not where it is going, and a car braked in its way still gets hit. With
+``track_moving = K`` the observation also holds the K nearest moving obstacles within
+``lidar_range`` as an object tracker would report them (:func:`observe_moving`).
 """
 
 from __future__ import annotations
@@ -69,6 +78,8 @@ from jaxpark.shield import shield_action
 from jaxpark.vehicle import Car, VehicleState, bicycle_step, car_preset, sanitize_action
 
 OBS_HEAD = 9
+#: Numbers per tracked moving obstacle in the observation (see ``EnvConfig.track_moving``).
+TRACK_FIELDS = 5
 LIDAR_REDUCTIONS = ("subsample", "min")
 
 
@@ -119,6 +130,7 @@ class EnvConfig:
     lidar_rays: int = 0                  # > n_rays: the LiDAR casts this many rays (a multiple of n_rays)
     lidar_reduce: str = "subsample"      # how a denser scan becomes the n_rays observed: "subsample"
                                          # (every k-th ray) or "min" (nearest return in each sector)
+    track_moving: int = 0                # observe the K nearest moving obstacles' positions and velocities
     reward: RewardConfig = RewardConfig()
 
 
@@ -166,10 +178,11 @@ class EnvParams:
     shield_scan: int = struct.field(pytree_node=False, default=64)      # rays the shield checks
     lidar_reduce: str = struct.field(pytree_node=False, default="subsample")
     rs_shaping: bool = struct.field(pytree_node=False, default=False)  # reward.rs_progress != 0
+    track_moving: int = struct.field(pytree_node=False, default=0)
 
     @property
     def obs_dim(self) -> int:
-        return OBS_HEAD + self.n_rays + self.grid_size ** 2
+        return OBS_HEAD + self.n_rays + self.grid_size ** 2 + TRACK_FIELDS * self.track_moving
 
 
 def make_params(config: EnvConfig) -> EnvParams:
@@ -181,6 +194,8 @@ def make_params(config: EnvConfig) -> EnvParams:
     for key, value in checks.items():
         if not (math.isfinite(value) and value > 0):
             raise ValueError(f"env config {key} must be a positive number, got {value}")
+    if config.track_moving < 0:
+        raise ValueError(f"env config track_moving must be >= 0, got {config.track_moving}")
     for key in ("max_steps", "n_rays", "grid_size"):
         if getattr(config, key) < 1:
             raise ValueError(f"env config {key} must be at least 1, got {getattr(config, key)}")
@@ -214,7 +229,8 @@ def make_params(config: EnvConfig) -> EnvParams:
         scenario=config.scenario, n_rays=config.n_rays, grid_size=config.grid_size,
         max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving),
         shield=bool(config.shield), scan_rays=scan_rays, shield_scan=shield_scan,
-        lidar_reduce=config.lidar_reduce, rs_shaping=config.reward.rs_progress != 0.0)
+        lidar_reduce=config.lidar_reduce, rs_shaping=config.reward.rs_progress != 0.0,
+        track_moving=config.track_moving)
     if config.lot_bank < 0:
         raise ValueError(f"env config lot_bank must be >= 0, got {config.lot_bank}")
     if config.lot_bank:
@@ -310,7 +326,33 @@ def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key):
         vehicle.v / params.max_speed, vehicle.steer / car.max_steer, dist / 10.0,
         spot[3] / car.length, spot[4] / car.width])
     seen = reduce_scan(ranges, params.n_rays, params.lidar_reduce)
-    return jnp.concatenate([head, seen / params.lidar_range, grid.reshape(-1)]), ranges
+    parts = [head, seen / params.lidar_range, grid.reshape(-1)]
+    if params.track_moving:
+        parts.append(observe_moving(params, vehicle, case, moving, params.track_moving).reshape(-1))
+    return jnp.concatenate(parts), ranges
+
+
+def observe_moving(params: EnvParams, vehicle: VehicleState, case: Case, moving, k: int):
+    """The ``k`` nearest moving obstacles within ``lidar_range`` of the footprint centre, as an
+    object tracker reports them: ``f32[k, 5]`` rows ``(x / 10, y / 10, vx / max_speed,
+    vy / max_speed, 1)``, the box centre relative to the footprint centre and its ground velocity,
+    both in the car frame (m, m/s); nearest first, rows without an obstacle all 0."""
+    foot = case.car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
+    c, s = jnp.cos(vehicle.yaw), jnp.sin(vehicle.yaw)
+    dx, dy = moving[:, 0] - foot[0], moving[:, 1] - foot[1]
+    vx, vy = moving[:, 5], moving[:, 6]
+    rows = jnp.stack([(dx * c + dy * s) / 10.0, (-dx * s + dy * c) / 10.0,
+                      (vx * c + vy * s) / params.max_speed, (-vx * s + vy * c) / params.max_speed,
+                      jnp.ones_like(dx)], axis=-1)
+    dist = jnp.hypot(dx, dy)
+    tracked = case.moving_mask & (dist <= params.lidar_range)
+    rows = jnp.where(tracked[:, None], rows, 0.0)
+    if rows.shape[0] < k:  # fewer moving slots than tracks: pad with empty rows
+        rows = jnp.concatenate([rows, jnp.zeros((k - rows.shape[0], TRACK_FIELDS), rows.dtype)])
+        dist = jnp.concatenate([dist, jnp.full((k - dist.shape[0],), jnp.inf, dist.dtype)])
+        tracked = jnp.concatenate([tracked, jnp.zeros((k - tracked.shape[0],), bool)])
+    order = jnp.argsort(jnp.where(tracked, dist, jnp.inf))[:k]
+    return rows[order].astype(jnp.float32)
 
 
 def reduce_scan(ranges, n_rays: int, how: str = "subsample"):
