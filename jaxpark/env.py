@@ -43,7 +43,8 @@ a done state are resets, not experience. ``info`` holds ``success`` (strict), ``
 Safety shield (``EnvConfig.shield``, off by default): before each decision :func:`decide` may
 replace the throttle by a brake when the action would drive the footprint within reach of a
 LiDAR return (``shield_margin`` plus ``shield_gap`` of the angle between rays; see
-:mod:`jaxpark.shield`); ``reward.shield`` is charged for each such decision. Every path that
+:mod:`jaxpark.shield`), or with ``shield_substitute="nearest"`` by the safe action nearest to
+it; ``reward.shield`` is charged for each such decision. Every path that
 drives the car (``step``, :func:`advance_held`, the trainers,
 :func:`jaxpark.trajectory.make_rollout`) goes through it.
 
@@ -74,7 +75,7 @@ from flax import struct
 from jaxpark import geometry, scenarios, sensors
 from jaxpark.cases import Case, pad_case
 from jaxpark.planners.reeds_shepp import shortest_length_jax
-from jaxpark.shield import shield_action
+from jaxpark.shield import SUBSTITUTES as SHIELD_SUBSTITUTES, shield_action
 from jaxpark.vehicle import Car, VehicleState, bicycle_step, car_preset, sanitize_action
 
 OBS_HEAD = 9
@@ -127,6 +128,7 @@ class EnvConfig:
     shield_margin: float = 0.03          # m, clearance the shield keeps to LiDAR returns
     shield_gap: float = 0.25             # share of the angle between rays a return also covers
     shield_rays: int = 0                 # > n_rays: the shield checks this many rays (a denser scan)
+    shield_substitute: str = "brake"     # what replaces a blocked action: "brake" or "nearest" safe action
     lidar_rays: int = 0                  # > n_rays: the LiDAR casts this many rays (a multiple of n_rays)
     lidar_reduce: str = "subsample"      # how a denser scan becomes the n_rays observed: "subsample"
                                          # (every k-th ray) or "min" (nearest return in each sector)
@@ -176,6 +178,7 @@ class EnvParams:
     shield: bool = struct.field(pytree_node=False, default=False)
     scan_rays: int = struct.field(pytree_node=False, default=64)
     shield_scan: int = struct.field(pytree_node=False, default=64)      # rays the shield checks
+    shield_substitute: str = struct.field(pytree_node=False, default="brake")
     lidar_reduce: str = struct.field(pytree_node=False, default="subsample")
     rs_shaping: bool = struct.field(pytree_node=False, default=False)  # reward.rs_progress != 0
     track_moving: int = struct.field(pytree_node=False, default=0)
@@ -207,6 +210,9 @@ def make_params(config: EnvConfig) -> EnvParams:
         value = getattr(config, key)
         if value < 0 or (value > config.n_rays and value % config.n_rays):
             raise ValueError(f"env config {key} must be 0 or a multiple of n_rays ({config.n_rays}), got {value}")
+    if config.shield_substitute not in SHIELD_SUBSTITUTES:
+        raise ValueError(f"env config shield_substitute must be one of {', '.join(SHIELD_SUBSTITUTES)}, "
+                         f"got {config.shield_substitute!r}")
     if config.lidar_reduce not in LIDAR_REDUCTIONS:
         raise ValueError(f"env config lidar_reduce must be one of {', '.join(LIDAR_REDUCTIONS)}, "
                          f"got {config.lidar_reduce!r}")
@@ -230,7 +236,7 @@ def make_params(config: EnvConfig) -> EnvParams:
         max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving),
         shield=bool(config.shield), scan_rays=scan_rays, shield_scan=shield_scan,
         lidar_reduce=config.lidar_reduce, rs_shaping=config.reward.rs_progress != 0.0,
-        track_moving=config.track_moving)
+        track_moving=config.track_moving, shield_substitute=config.shield_substitute)
     if config.lot_bank < 0:
         raise ValueError(f"env config lot_bank must be >= 0, got {config.lot_bank}")
     if config.lot_bank:
@@ -448,8 +454,9 @@ def _advance(params: EnvParams, state: State, action) -> State:
 def decide(params: EnvParams, state: State, action, repeat: int = 1):
     """``(action, shielded)``: the action the car drives for the next ``repeat`` steps. With
     ``params.shield`` the safety shield (:mod:`jaxpark.shield`) may replace it by a brake (on
-    the commanded steering if braking along it is clear, else on the current one), judging from
-    the speed, steering and LiDAR ranges of ``state``; otherwise it is ``action``."""
+    the commanded steering if braking along it is clear, else on the current one) or, with
+    ``shield_substitute="nearest"``, by the nearest safe action, judging from the speed, steering
+    and LiDAR ranges of ``state``; otherwise it is ``action``."""
     if not params.shield:
         return action, jnp.zeros((), bool)
     car = state.case.car
@@ -457,7 +464,7 @@ def decide(params: EnvParams, state: State, action, repeat: int = 1):
     return shield_action(car, state.vehicle.v, ranges, action,
                          lidar_range=params.lidar_range, max_speed=params.max_speed, max_accel=params.max_accel,
                          dt=params.dt, margin=params.shield_margin, gap=params.shield_gap, repeat=repeat,
-                         steer=state.vehicle.steer / car.max_steer)
+                         steer=state.vehicle.steer / car.max_steer, substitute=params.shield_substitute)
 
 
 def _with_decision(params: EnvParams, state: State, shielded) -> State:

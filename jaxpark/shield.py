@@ -18,6 +18,13 @@ The check, once per decision (an action held for ``repeat`` steps of ``dt``):
    reversing (the steering is kept if braking along its arc is clear, else the car's current
    steering, whose arc the previous decision cleared). Returns the car is already close to but not approaching, such as
    neighbours beside a bay, never trigger it, so the car can still park between them.
+4. With ``substitute="nearest"`` the shield replaces a triggered action by the safe action nearest
+   to it instead (a minimal intervention): of a fixed grid of ``SUBSTITUTE_STEERS x
+   SUBSTITUTE_THROTTLES`` actions, each checked the same way, the clear one closest to the
+   commanded action (Euclidean, in normalised units; the grid holds full-brake throttles too);
+   the brake above when none is clear. A brake stops a car that a cone blocks on one side; the
+   nearest safe action steers it away from the cone, so a policy that keeps asking for the
+   blocked motion is not left standing there.
 
 The ranges are measured from the footprint centre, ray ``i`` at ``yaw + 2 pi i / n_rays``
 (:mod:`jaxpark.sensors`). Rays fan out, so an obstacle thinner than the gap between two rays can
@@ -29,6 +36,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 
 from jaxpark.sensors import ray_angles
@@ -36,6 +44,18 @@ from jaxpark.vehicle import Car, sanitize_action
 
 #: Footprint positions checked along the predicted arc (spacing ~0.15 m at full speed).
 N_SAMPLES = 16
+#: The grid of substitute actions of ``substitute="nearest"`` (normalised steering, throttle).
+SUBSTITUTE_STEERS = (-1.0, -2.0 / 3.0, -1.0 / 3.0, 0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0)
+SUBSTITUTE_THROTTLES = (-1.0, -0.3, 0.3, 1.0)
+#: The ways a triggered shield may replace an action.
+SUBSTITUTES = ("brake", "nearest")
+
+
+def substitute_grid():
+    """The grid of substitute actions of ``substitute="nearest"``, ``f32[K, 2]`` rows
+    ``(steer, throttle)``, ``K = len(SUBSTITUTE_STEERS) * len(SUBSTITUTE_THROTTLES)``."""
+    steer, throttle = jnp.meshgrid(jnp.asarray(SUBSTITUTE_STEERS), jnp.asarray(SUBSTITUTE_THROTTLES), indexing="ij")
+    return jnp.stack([steer.ravel(), throttle.ravel()], axis=-1).astype(jnp.float32)
 
 
 def _arc_poses(curvature, s):
@@ -121,9 +141,10 @@ def sweep_hits(car: Car, v, ranges, steer, throttle, *, lidar_range, max_speed, 
 
 
 def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_accel, dt, margin,
-                  gap=0.0, repeat: int = 1, steer=None):
+                  gap=0.0, repeat: int = 1, steer=None, substitute: str = "brake"):
     """``(action, triggered)``: ``action`` (``f32[2]``), or a brake when :func:`sweep_hits` says
-    holding it for ``repeat`` steps and then braking would run into a LiDAR return.
+    holding it for ``repeat`` steps and then braking would run into a LiDAR return (with
+    ``substitute="nearest"``: the safe action nearest to it, see the module docstring).
 
     The brake keeps the commanded steering when braking along *its* arc is clear; otherwise it
     keeps ``steer``, the car's current steering (normalised; ``None``: the commanded one). That
@@ -131,7 +152,9 @@ def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_ac
     braking along it stays inside what was checked: a policy cannot swerve into an obstacle
     while it is being stopped. The prediction uses the sanitised action; a non-triggered action
     is returned as given, and a commanded NaN steering that the brake keeps stays NaN, for the
-    simulator to count."""
+    simulator to count (a grid action that replaces it is clean)."""
+    if substitute not in SUBSTITUTES:
+        raise ValueError(f"shield substitute must be one of {', '.join(SUBSTITUTES)}, got {substitute!r}")
     action = jnp.asarray(action, jnp.float32)
     clean, _ = sanitize_action(action)
     returns = _returns(car, ranges, lidar_range, margin, gap)
@@ -143,4 +166,13 @@ def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_ac
     else:
         keep = jnp.where(meets(brake), jnp.clip(steer, -1.0, 1.0), action[0])
     braked = jnp.stack([keep, brake]).astype(jnp.float32)
-    return jnp.where(triggered, braked, action), triggered
+    if substitute == "brake":
+        return jnp.where(triggered, braked, action), triggered
+    # The grid's actions count only when their own sweep is clear; the brake, whose arc was
+    # cleared, is the fallback (the grid holds braking throttles too, on its own steerings).
+    grid = substitute_grid()
+    unsafe = jax.vmap(lambda a: _sweep_meets(car, returns, v, a[0], a[1], max_speed, max_accel, dt, repeat))(grid)
+    distance = jnp.where(unsafe, jnp.inf, jnp.sum((grid - clean) ** 2, axis=-1))
+    best = jnp.argmin(distance)
+    nearest = jnp.where(jnp.all(unsafe), braked, grid[best])
+    return jnp.where(triggered, nearest, action), triggered

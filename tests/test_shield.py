@@ -215,3 +215,62 @@ def test_shield_rays_must_be_a_multiple_of_n_rays():
     for bad in (-8, 40):
         with pytest.raises(ValueError, match="shield_rays"):
             jaxpark.make("mixed", n_rays=32, shield=True, shield_rays=bad)
+
+
+def test_nearest_substitute_is_the_closest_safe_action_by_brute_force():
+    """A return 2 cm beside the left door (within the 3 cm margin): turning left into it is
+    blocked. The brake shield stops the car; the nearest-action shield gives the grid action
+    nearest to the command whose own sweep is clear, found here by checking each one."""
+    side = _ranges_with(32, 8, 0.5 * float(CAR.width) + 0.02)                 # ray 8 points left
+    kw = dict(margin=0.03, repeat=3, **LIMITS)
+    for v, command in ((0.0, [1.0, 1.0]), (1.0, [0.8, 0.5]), (0.0, [-1.0, -1.0]), (-1.0, [-1.0, 1.0])):
+        command = jnp.array(command)
+        braked, hit = shield.shield_action(CAR, jnp.float32(v), side, command, **kw)
+        assert bool(hit)
+        out, hit_n = shield.shield_action(CAR, jnp.float32(v), side, command, substitute="nearest", **kw)
+        assert bool(hit_n)
+        grid = np.asarray(shield.substitute_grid())
+        assert grid.shape == (len(shield.SUBSTITUTE_STEERS) * len(shield.SUBSTITUTE_THROTTLES), 2)
+        safe = [a for a in grid if not bool(shield.sweep_hits(CAR, jnp.float32(v), side, a[0], a[1], **kw))]
+        want = min(safe, key=lambda a: float(np.sum((a - np.asarray(command)) ** 2)))
+        np.testing.assert_allclose(out, want, atol=1e-6)
+        assert not np.allclose(out, braked)                                   # it steers away instead
+        assert not bool(shield.sweep_hits(CAR, jnp.float32(v), side, out[0], out[1], **kw))
+
+
+def test_nearest_substitute_leaves_clear_actions_alone_and_falls_back_to_the_brake():
+    kw = dict(margin=0.03, repeat=3, **LIMITS)
+    free = jnp.full((32,), 10.0)
+    go = jnp.array([0.2, 1.0])
+    out, hit = shield.shield_action(CAR, jnp.float32(2.0), free, go, substitute="nearest", **kw)
+    assert not bool(hit) and np.allclose(out, go)
+    # Boxed in: returns 3 cm from every side; no grid action is clear, so the brake is taken.
+    half_l, half_w = 0.5 * float(CAR.length), 0.5 * float(CAR.width)
+    angles = np.asarray(jaxpark.sensors.ray_angles(32))
+    ranges = jnp.asarray(np.minimum(half_l / np.maximum(np.abs(np.cos(angles)), 1e-9),
+                                    half_w / np.maximum(np.abs(np.sin(angles)), 1e-9)) + 0.03, jnp.float32)
+    braked, _ = shield.shield_action(CAR, jnp.float32(0.0), ranges, go, **kw)
+    out, hit = shield.shield_action(CAR, jnp.float32(0.0), ranges, go, substitute="nearest", **kw)
+    assert bool(hit) and np.allclose(out, braked)
+    with pytest.raises(ValueError, match="substitute"):
+        shield.shield_action(CAR, jnp.float32(0.0), ranges, go, substitute="swerve", **kw)
+
+
+def test_env_shield_substitute_is_wired_and_validated(tmp_path):
+    """A stopped car whose left door is 2 cm from a box, told to turn left: with the brake it
+    stays put, with the nearest safe action it drives off without touching the box."""
+    centre = 4.0 + 0.5 * float(CAR.length) - float(CAR.rear_overhang)
+    case = casekit.load_one(tmp_path, casekit.case_dict(
+        name="door", moving=[], obstacles=[{"x": centre, "y": 8.0 + 0.5 * float(CAR.width) + 0.02 + 0.5,
+                                            "yaw": 0.0, "length": 3.0, "width": 1.0}]))
+    moved = {}
+    for how in ("brake", "nearest"):
+        env = jaxpark.make("perpendicular", lidar_noise=0.0, shield=True, shield_substitute=how)
+        s = env.reset_to(case, jax.random.key(0))
+        for _ in range(20):
+            s = env.step(s, jnp.array([1.0, 1.0]))
+            assert not bool(s.info["collision"])
+        moved[how] = math.hypot(float(s.vehicle.x) - 4.0, float(s.vehicle.y) - 8.0)
+    assert moved["brake"] < 0.05 < 0.5 < moved["nearest"]
+    with pytest.raises(ValueError, match="shield_substitute"):
+        jaxpark.make("mixed", shield=True, shield_substitute="swerve")
