@@ -8,9 +8,10 @@ seed: 0
 # whichever comes first, total_steps or time_limit_s (below). Beside another training on the 2
 # cores a perpendicular run makes ~2 700 env steps/s (two per decision, ~170 gradient steps/s).
 # The shipped policy policies/sac_mixed is this config's final (averaged) policy of a 29-minute
-# run with the 2 cores to itself: 12191040 env steps in 1743 s (~7 000 env steps/s; beside a
-# second training the same config makes ~2 600). total_steps makes it reproducible by step count.
-total_steps: 12191040
+# run with the 2 cores to itself (but for ~7 minutes of evaluations early on): 7768320 env steps
+# in 1748 s (~4 400 env steps/s; with the brake shield ~7 000). total_steps makes it
+# reproducible by step count.
+total_steps: 7768320
 num_envs: 32
 # 3 x 128 instead of 3 x 256: one gradient step costs 2.8 ms instead of 20 ms here (7x), and
 # gradient steps are the bottleneck of a 30-minute run.
@@ -69,7 +70,7 @@ env:
   grid_size: 1
   # The LiDAR casts 128 rays and the policy sees them as 32 sector minima (the nearest return
   # within +-5.6 degrees of each observed direction): a 0.3 m cone between two of 32 rays still
-  # shows. The shield keeps checking 32 of them, every 4th (shield_rays stays at n_rays).
+  # shows.
   lidar_rays: 128
   lidar_reduce: min
   # The LiDAR safety shield (jaxpark/shield.py): a decision whose sweep (the held action, then a
@@ -78,6 +79,20 @@ env:
   # Measured (29-minute runs beside a second training, 1000 fresh lots): 38.4 % strict without
   # it (4.44 M env steps), 45.9 % with it (3.33 M) and 49.9 % at its best evaluation (2.88 M).
   shield: true
+  # DEPARTURE: the shield checks all 128 rays of the scan with 0.06 m of margin (instead of 32
+  # rays, every 4th, with 0.03 m). Measured, 29-minute runs alone on the 2 cores, averaged
+  # actors, strict on 1000 fresh lots / on the 20 case files: seed 0 73.1 % / 70 % (70.7 % /
+  # 65 % with the 32-ray shield), seed 1 69.7 % / 70 %; fewer collisions (10-12 % against 23-25 %),
+  # more timeouts (17-19 % against 4-7 %): the car stands beside a cone the shield will not let
+  # it approach, and the brake stops every motion the policy asks for.
+  shield_rays: 128
+  shield_margin: 0.06
+  # DEPARTURE: a blocked action becomes the clear action nearest to it (of a 7 x 4 grid) instead
+  # of a brake, so the car steers away from what blocks it. Measured, seed 0, 29 minutes alone:
+  # 78.8 % strict on 1000 fresh lots (11.0 % collisions, 10.2 % timeouts) and 70 % of the case
+  # files in 7.77 M env steps (the 28 extra sweeps per decision cost 40 % of them), against
+  # 73.1 % / 70 % with the brake; the brake-trained policies deployed with it: 81.5 % and 79.7 %.
+  shield_substitute: nearest
   reward:
     shield: 0.1
     # Progress is rewarded along the Reeds-Shepp distance to the parked pose (the obstacle-free
@@ -89,7 +104,8 @@ env:
     # sector minima 48.6 %; sector minima and action_repeat 3 50.1 %; Reeds-Shepp shaping alone
     # 51.4 %; all three 58.2 % (and 50 % of the 20 case files, against 40 %). All three, with
     # the 2 cores to itself (10.8 M env steps): 64.1 % (60 % of the case files); and with
-    # n_step 3, 68.5 % (60 %); with the averaged actor (policy_avg), 70.7 % (65 %).
+    # n_step 3, 68.5 % (60 %); with the averaged actor (policy_avg), 70.7 % (65 %); with the
+    # 128-ray shield, 73.1 % (70 %); and with the nearest substitute, 78.8 % (70 %).
     progress: 0.0
     rs_progress: 1.0
 demos:
