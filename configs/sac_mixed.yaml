@@ -92,6 +92,7 @@ env:
   # 78.8 % strict on 1000 fresh lots (11.0 % collisions, 10.2 % timeouts) and 70 % of the case
   # files in 7.77 M env steps (the 28 extra sweeps per decision cost 40 % of them), against
   # 73.1 % / 70 % with the brake; the brake-trained policies deployed with it: 81.5 % and 79.7 %.
+  # Seed 1 (26 minutes, the test suite sharing the cores for 12): 78.8 % / 70 % (7.33 M).
   shield_substitute: nearest
   reward:
     shield: 0.1
