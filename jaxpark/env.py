@@ -74,7 +74,7 @@ from flax import struct
 
 from jaxpark import geometry, scenarios, sensors
 from jaxpark.cases import Case, pad_case
-from jaxpark.planners.reeds_shepp import shortest_length_jax
+from jaxpark.reeds_shepp import shortest_length_jax
 from jaxpark.shield import SUBSTITUTES as SHIELD_SUBSTITUTES, shield_action
 from jaxpark.vehicle import Car, VehicleState, bicycle_step, car_preset, sanitize_action
 

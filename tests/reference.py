@@ -355,8 +355,8 @@ def parked_rear_axle(car: RefCar, spot):
 
 def rs_to_spot(car: RefCar, x, y, yaw, spot):
     """Shortest Reeds-Shepp length (m) from the rear axle to its parked pose (NumPy / math back end
-    of jaxpark.planners.reeds_shepp, itself checked against OMPL)."""
-    from jaxpark.planners.reeds_shepp import shortest_path
+    of jaxpark.reeds_shepp, itself checked against OMPL)."""
+    from jaxpark.reeds_shepp import shortest_path
     return shortest_path((x, y, yaw), parked_rear_axle(car, spot), car.wheelbase / math.tan(car.max_steer)).length
 
 

@@ -1,11 +1,11 @@
-"""Tests for jaxpark.planners.reeds_shepp (NumPy only; OMPL as the reference when installed)."""
+"""Tests for jaxpark.reeds_shepp (NumPy only; OMPL as the reference when installed)."""
 
 import math
 
 import numpy as np
 import pytest
 
-from jaxpark.planners import reeds_shepp as rs
+from jaxpark import reeds_shepp as rs
 
 RADII = (1.0, 4.0)
 

@@ -64,7 +64,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from jaxpark import geometry
-from jaxpark.planners import reeds_shepp as rs
+from jaxpark import reeds_shepp as rs
 from jaxpark.trajectory import Trajectory
 
 __all__ = ["HybridAStarConfig", "plan", "load_hybrid_astar_config", "boxes_overlap_np",
