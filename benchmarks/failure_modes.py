@@ -3,7 +3,7 @@
     python benchmarks/failure_modes.py --policy policies/sac_mixed [--scenario mixed] [--episodes 500]
                                        [--seed 123] [--set shield_rays=128] [--json OUT]
 
-The policy drives :func:`jaxpark.evaluate.rollout_cases` (the batched rollout behind ``evaluate``)
+The policy drives :func:`jaxpark.rollout.rollout_cases` (the batched rollout behind ``evaluate``)
 on ``--episodes`` lots of ``jaxpark.scenarios.sample_cases(scenario, n, seed)``. Each episode
 ends as one of:
 
@@ -89,11 +89,11 @@ def hit_classes(case, rows, scenario: str, dt: float) -> list[str]:
 
 def diagnose(policy, cases, scenario: str, seed: int = 123, batch: int = 256) -> list[dict]:
     """One row per case: outcome, what was hit, speed (m/s), time (s) and spot distance (m)."""
-    from jaxpark.evaluate import rollout_cases
+    from jaxpark.rollout import rollout_cases
 
     dt = float(policy.env_config.dt)
     out = []
-    for index, case, one in rollout_cases(policy, cases, seed, batch):
+    for index, case, one in rollout_cases(policy.env_params(), policy.act, cases, policy.action_repeat, seed, batch):
         k = int(one["steps"])
         center = np.asarray(case.car.footprint(one["x"][k], one["y"][k], one["yaw"][k]))[:2]
         spot_dist = float(np.hypot(*(center - np.asarray(case.spot)[:2])))

@@ -73,9 +73,10 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxpark import geometry, scenarios, sensors
+from jaxpark.pedestrians import move_obstacles
 from jaxpark.cases import Case, pad_case
 from jaxpark.reeds_shepp import shortest_length_jax
-from jaxpark.shield import SUBSTITUTES as SHIELD_SUBSTITUTES, shield_action
+from jaxpark.shield import SUBSTITUTES as SHIELD_SUBSTITUTES
 from jaxpark.vehicle import Car, VehicleState, bicycle_step, car_preset, sanitize_action
 
 OBS_HEAD = 9
@@ -304,16 +305,6 @@ def in_collision(car: Car, vehicle: VehicleState, case: Case, moving):
     return hit
 
 
-def move_obstacles(moving, lot, dt):
-    """Advances moving boxes ``f32[M, 7]`` by ``dt``; a velocity component flips when the centre
-    would leave the lot (reflection off the walls). Yaw is kept."""
-    xp = geometry.array_module(moving, lot, dt)
-    vel = moving[:, 5:7]
-    ahead = moving[:, :2] + vel * dt
-    vel = xp.where((ahead < 0.0) | (ahead > lot), -vel, vel)
-    return xp.concatenate([moving[:, :2] + vel * dt, moving[:, 2:5], vel], axis=1)
-
-
 def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key):
     """The observation vector (see the module docstring) and the LiDAR ranges in metres,
     ``f32[params.scan_rays]`` (the observation keeps ``n_rays`` of them, evenly spaced)."""
@@ -374,11 +365,13 @@ def reduce_scan(ranges, n_rays: int, how: str = "subsample"):
     return jnp.roll(ranges, k // 2, axis=-1).reshape(*ranges.shape[:-1], n_rays, k).min(axis=-1)
 
 
-def _first_state(params: EnvParams, case: Case, key) -> State:
-    """The state at the start of ``case``, not done, reward 0; ``obs`` not yet filled in."""
+def first_state(params: EnvParams, case: Case, key, speed=0.0, steer=0.0) -> State:
+    """The state at the start of ``case`` (rear axle at ``case.start``, signed ``speed`` m/s,
+    ``steer`` rad), not done, reward 0, ``key`` its own; ``obs`` not yet filled in
+    (:func:`observe_state`)."""
     x, y, yaw = case.start[0], case.start[1], case.start[2]
     zero = jnp.zeros((), jnp.float32)
-    vehicle = VehicleState(x=x, y=y, yaw=yaw, v=zero, steer=zero)
+    vehicle = VehicleState(x=x, y=y, yaw=yaw, v=zero + speed, steer=zero + steer)
     dist, yaw_error, _ = parking_errors(case.car, vehicle, case.spot)
     false = jnp.zeros((), bool)
     info = {"success": false, "loose_success": false, "collision": false, "terminated": false,
@@ -390,8 +383,9 @@ def _first_state(params: EnvParams, case: Case, key) -> State:
                  reward=zero, done=false, key=key, info=info)
 
 
-def _observed(params: EnvParams, state: State, key) -> State:
-    """``state`` with its observation and LiDAR ranges computed."""
+def observe_state(params: EnvParams, state: State, key) -> State:
+    """``state`` with its observation and LiDAR ranges (``info["lidar"]``) computed; ``key``
+    draws the sensor noise."""
     obs, ranges = observe(params, state.vehicle, state.case, state.moving, key)
     return state.replace(obs=obs, info={**state.info, "lidar": ranges})
 
@@ -408,10 +402,17 @@ def sample_lot(params: EnvParams, key, capacity: tuple[int, int] | None = None) 
     return pad_case(case, *capacity).strip()
 
 
-def reset(params: EnvParams, key) -> State:
-    """The first state of a freshly sampled random lot."""
+def reset_env(key, params: EnvParams) -> State:
+    """The first state of a freshly sampled random lot (gymnax-shaped: the key first, params
+    last). ``state.key`` is the key stream the auto-reset layer (:mod:`jaxpark.autoreset`) and
+    the decision loop (:mod:`jaxpark.rollout`) draw from."""
     k_lot, k_obs, k_state = jax.random.split(key, 3)
-    return _observed(params, _first_state(params, sample_lot(params, k_lot), k_state), k_obs)
+    return observe_state(params, first_state(params, sample_lot(params, k_lot), k_state), k_obs)
+
+
+def reset(params: EnvParams, key) -> State:
+    """:func:`reset_env` with the arguments in the order of :func:`reset_to` and ``jaxpark.step``."""
+    return reset_env(key, params)
 
 
 def reset_to(params: EnvParams, case: Case, key) -> State:
@@ -419,11 +420,13 @@ def reset_to(params: EnvParams, case: Case, key) -> State:
     n, m = case.capacity
     case = pad_case(case.strip(), max(n, params.max_obstacles), max(m, params.max_moving))
     k_obs, k_state = jax.random.split(key)
-    return _observed(params, _first_state(params, case, k_state), k_obs)
+    return observe_state(params, first_state(params, case, k_state), k_obs)
 
 
-def _advance(params: EnvParams, state: State, action) -> State:
-    """One simulation step of a running episode; ``obs`` not yet updated."""
+def advance(params: EnvParams, state: State, action) -> State:
+    """One ``dt`` of a running episode under ``action`` (``f32[2]``): the car, the moving
+    obstacles, collision, success, reward and ``info``; ``obs`` is not updated (the sensors are
+    the expensive part: :func:`observe_state` runs them once where they are needed)."""
     action, had_nan = sanitize_action(action)
     case, car = state.case, state.case.car
     vehicle = bicycle_step(car, state.vehicle, action, params.dt, params.max_speed, params.max_accel)
@@ -451,112 +454,28 @@ def _advance(params: EnvParams, state: State, action) -> State:
                          done=terminated | truncated, info=info)
 
 
-def decide(params: EnvParams, state: State, action, repeat: int = 1):
-    """``(action, shielded)``: the action the car drives for the next ``repeat`` steps. With
-    ``params.shield`` the safety shield (:mod:`jaxpark.shield`) may replace it by a brake (on
-    the commanded steering if braking along it is clear, else on the current one) or, with
-    ``shield_substitute="nearest"``, by the nearest safe action, judging from the speed, steering
-    and LiDAR ranges of ``state``; otherwise it is ``action``."""
-    if not params.shield:
-        return action, jnp.zeros((), bool)
-    car = state.case.car
-    ranges = state.info["lidar"][::params.scan_rays // params.shield_scan]
-    return shield_action(car, state.vehicle.v, ranges, action,
-                         lidar_range=params.lidar_range, max_speed=params.max_speed, max_accel=params.max_accel,
-                         dt=params.dt, margin=params.shield_margin, gap=params.shield_gap, repeat=repeat,
-                         steer=state.vehicle.steer / car.max_steer, substitute=params.shield_substitute)
+def step_env(key, state: State, action, params: EnvParams) -> State:
+    """One ``dt`` under ``action`` and the new observation (sensor noise from ``key``).
 
-
-def _with_decision(params: EnvParams, state: State, shielded) -> State:
-    """``state`` after a decision: ``info["shielded"]`` set, the shield's penalty in the reward."""
-    reward = state.reward - params.reward.shield * shielded
-    return state.replace(reward=reward.astype(jnp.float32), info={**state.info, "shielded": shielded})
-
-
-def advance_held(params: EnvParams, state: State, action, repeat: int) -> State:
-    """Up to ``repeat`` (static) simulation steps of a running episode under one held ``action``
-    (after the shield's :func:`decide`), stopping at the first done step; ``obs`` not yet updated.
-    ``reward`` is the sum of the rewards of the steps taken; ``info`` is that of the last one
-    (``steps`` counts every ``dt``). ``repeat=1`` is one :func:`_advance`."""
-    action, shielded = decide(params, state, action, repeat)
-    first = _advance(params, state, action)
-    if repeat > 1:
-        def one(_, st):
-            nxt = _advance(params, st, action)
-            nxt = nxt.replace(reward=st.reward + nxt.reward)
-            return jax.tree_util.tree_map(lambda a, b: jnp.where(st.done, b, a), nxt, st)
-
-        first = jax.lax.fori_loop(1, repeat, one, first)
-    return _with_decision(params, first, shielded)
-
-
-def step(params: EnvParams, state: State, action) -> State:
-    """Advances a state by one ``dt`` under ``action`` (``f32[2]``); auto-resets a done state.
-
-    From a done state the action is ignored and the first state of a freshly sampled lot (same
-    obstacle capacity) is returned. Only one observation is computed per call: both branches are
-    cheap to simulate, and the expensive sensors run once on the branch that is selected.
+    The gymnax-shaped core: pure physics, never resets (a done state steps on as it is: callers
+    that want episodes reset themselves, or use :mod:`jaxpark.autoreset`), and no safety shield
+    (the shield is part of the decision loop, :func:`jaxpark.rollout.drive`).
     """
-    key, k_lot, k_obs = jax.random.split(state.key, 3)
-    fresh = _first_state(params, sample_lot(params, k_lot, state.case.capacity), key)
-    running = advance_held(params, state, action, 1).replace(key=key)
-    chosen = jax.tree_util.tree_map(lambda a, b: jnp.where(state.done, a, b), fresh, running)
-    return _observed(params, chosen, k_obs)
+    return observe_state(params, advance(params, state, action), key)
 
 
-class Env:
-    """A parking environment: ``params`` plus jitted ``reset`` / ``step`` / ``reset_to`` bound to it.
-
-    The methods are thin jitted closures over the pure functions of this module, so they can be
-    called directly, vmapped (``jax.vmap(env.step)(states, actions)``) or used inside other jitted
-    code. ``env.params`` can be replaced (``env.replace(params=...)``) or vmapped over with the pure
-    functions (``jax.vmap(jaxpark.step, in_axes=(0, 0, 0))``).
-    """
-
-    def __init__(self, params: EnvParams, config: EnvConfig | None = None):
-        self.params = params
-        self.config = config
-
-    @property
-    def obs_dim(self) -> int:
-        return self.params.obs_dim
-
-    action_dim = 2
-
-    def reset(self, key) -> State:
-        return _reset_jit(self.params, key)
-
-    def step(self, state: State, action) -> State:
-        return _step_jit(self.params, state, action)
-
-    def reset_to(self, case: Case, key) -> State:
-        return _reset_to_jit(self.params, case.strip(), key)
-
-    def sample_lot(self, key) -> Case:
-        return _sample_lot_jit(self.params, key)
-
-    def __repr__(self) -> str:
-        return f"Env(scenario={self.params.scenario!r}, obs_dim={self.obs_dim}, n_rays={self.params.n_rays}, grid={self.params.grid_size})"
+# Transitional names for the modules still being moved onto the new layers (removed once no
+# module uses them): the old private names, and the auto-reset / decision functions that now
+# live above this module.
+_first_state, _observed, _advance = first_state, observe_state, advance
 
 
-_reset_jit = jax.jit(reset)
-_step_jit = jax.jit(step)
-_reset_to_jit = jax.jit(reset_to)
-_sample_lot_jit = jax.jit(sample_lot, static_argnums=2)
-
-
-def make(scenario: str = "perpendicular", config: EnvConfig | None = None, **overrides) -> Env:
-    """An :class:`Env` for ``scenario`` ("parallel", "perpendicular" or "mixed").
-
-    Keyword overrides set :class:`EnvConfig` fields (``lidar_noise=0.0``, ``n_rays=32``,
-    ``car="tpcap"``, ``max_steps=500``, ...); ``reward`` may be a dict of reward weights.
-    """
-    config = config or EnvConfig()
-    valid = {f.name for f in dataclasses.fields(EnvConfig)}
-    unknown = set(overrides) - valid
-    if unknown:
-        raise TypeError(f"jaxpark.make got unknown option(s) {sorted(unknown)}; valid options: {sorted(valid)}")
-    if isinstance(overrides.get("reward"), dict):
-        overrides["reward"] = dataclasses.replace(config.reward, **overrides["reward"])
-    config = dataclasses.replace(config, scenario=scenario, **overrides)
-    return Env(make_params(config), config)
+def __getattr__(name):
+    moved = {"advance_held": ("jaxpark.rollout", "drive"), "decide": ("jaxpark.rollout", "shielded_action"),
+             "step": ("jaxpark.autoreset", "step"), "Env": ("jaxpark.autoreset", "Env"),
+             "make": ("jaxpark.autoreset", "make")}
+    if name in moved:
+        import importlib
+        module, attr = moved[name]
+        return getattr(importlib.import_module(module), attr)
+    raise AttributeError(f"module 'jaxpark.env' has no attribute {name!r}")

@@ -1,7 +1,8 @@
 """Evaluate a policy: ``python -m jaxpark.evaluate --policy DIR (--cases FILE | --scenario NAME --episodes N) [--json OUT] [--seed S]``.
 
-Rolls the deterministic policy out on every case at once (``jaxpark.make_rollout`` vmapped over
-the stacked cases). With ``--cases`` each trajectory is verified by ``jaxpark.check_trajectory``
+Rolls the deterministic policy out on every case through the one decision loop
+(:func:`jaxpark.rollout.rollout_cases`: case ``i`` with the noise key ``split(PRNGKey(seed), n)[i]``,
+the same as ``python -m jaxpark.plan``), ``--batch`` cases per vmapped call. With ``--cases`` each trajectory is verified by ``jaxpark.check_trajectory``
 (drivable, collision-free with sub-step interpolation, strictly parked), and that check decides
 ``strict``; with ``--scenario`` the simulator's own success flags are used (add ``--check`` to
 verify those trajectories too). The JSON (DESIGN.md §7) holds ``n, strict_success,
@@ -36,52 +37,17 @@ def _parser():
     return p
 
 
-def rollout_cases(policy, cases, seed: int = 0, batch: int = 256, timing: dict | None = None):
-    """Yields ``(index, case, rows)`` for every case: ``rows`` is the case's
-    :func:`jaxpark.make_rollout` output (NumPy), the policy driven with its action repeat and the
-    sensor-noise key ``split(PRNGKey(seed), len(cases))[index]``. Cases run ``batch`` at a time
-    in one vmapped call (the last batch padded, so one shape compiles). With ``timing`` the first
-    batch runs twice and ``timing`` receives ``compile_s`` and ``run_s`` (warm seconds in all)."""
-    import jax
-    import numpy as np
-
-    from jaxpark.cases import stack_cases
-    from jaxpark.trajectory import make_rollout
-
-    runner = jax.vmap(make_rollout(policy.env_params(), policy.act, action_repeat=policy.action_repeat))
-    runner = jax.jit(runner)
-    keys = jax.random.split(jax.random.PRNGKey(seed), len(cases))
-    size = min(batch, len(cases))
-    compile_s, run_s = 0.0, 0.0
-    for lo in range(0, len(cases), size):
-        chunk = cases[lo:lo + size]
-        pad = size - len(chunk)          # the padded rows' results are dropped
-        stacked = stack_cases(chunk + [chunk[-1]] * pad)
-        chunk_keys = keys[np.asarray(list(range(lo, lo + len(chunk))) + [lo] * pad)]
-        t = time.perf_counter()
-        rows = jax.block_until_ready(runner(stacked, chunk_keys))
-        if lo == 0 and timing is not None:
-            compile_s = time.perf_counter() - t
-            t = time.perf_counter()
-            rows = jax.block_until_ready(runner(stacked, chunk_keys))
-            compile_s -= time.perf_counter() - t
-        run_s += time.perf_counter() - t
-        if timing is not None:
-            timing.update(compile_s=max(compile_s, 0.0), run_s=run_s)
-        rows = jax.device_get(rows)
-        for i, case in enumerate(chunk):
-            yield lo + i, case, {k: v[i] for k, v in rows.items()}
-
-
 def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256) -> dict:
     """Results dict (DESIGN.md §7) of ``policy`` (a LoadedPolicy) on a list of cases."""
     import numpy as np
 
-    from jaxpark.trajectory import check_trajectory, trajectory_from_rollout
+    from jaxpark.rollout import rollout_cases, trajectory_from_rollout
+    from jaxpark.trajectory import check_trajectory
 
     per_case, timing = [], {"compile_s": 0.0, "run_s": 0.0}
     ec = policy.env_config
-    for index, case, one in rollout_cases(policy, cases, seed, batch, timing):
+    runs = rollout_cases(policy.env_params(), policy.act, cases, policy.action_repeat, seed, batch, timing)
+    for index, case, one in runs:
         entry = {"name": case.name or f"case-{index:03d}", "strict": bool(one["success"]), "loose": bool(one["loose_success"]),
                  "collision": bool(one["collision"]), "steps": int(one["steps"])}
         if check:
@@ -104,6 +70,9 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256)
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    if args.batch < 1:
+        print(f"error: --batch must be >= 1, got {args.batch}", file=sys.stderr)
+        return 2
     from jaxpark.cases import CaseError, load_cases
     from jaxpark.policies import load_policy
     from jaxpark.scenarios import sample_cases

@@ -1,4 +1,4 @@
-"""Trajectories: the one result type of every planner, its CSV/JSON files, rollouts and checks.
+"""Trajectories: the one result type of every planner, its CSV/JSON files and its check.
 
 A :class:`Trajectory` holds arrays ``t, x, y, yaw, v, steer`` (``f64[T]``) sampled every ``dt``
 from the start pose (rear axle, DESIGN.md §6), plus ``success``, ``collision``, ``time_s`` (the
@@ -13,8 +13,7 @@ import csv
 import dataclasses
 import json
 import os
-import time
-from typing import Any, Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -22,7 +21,7 @@ import numpy as np
 
 from jaxpark import geometry
 from jaxpark.cases import Case
-from jaxpark.env import EnvParams, _advance, _observed, decide, move_obstacles, reset_to
+from jaxpark.pedestrians import move_obstacles
 
 COLUMNS = ("t", "x", "y", "yaw", "v", "steer")
 #: Rounding allowance (m and rad) of the drivability checks: float32 poses in a 20 m lot.
@@ -111,84 +110,6 @@ def _jsonable(value):
     if isinstance(value, (np.generic,)):
         return value.item()
     return value
-
-
-# ---------------------------------------------------------------------------------------------
-# Rollouts: any policy ``obs -> action`` driven on a case until done.
-
-def make_rollout(params: EnvParams, policy: Callable, max_steps: int | None = None, action_repeat: int = 1) -> Callable:
-    """A jitted ``(case, key) -> rows`` that drives ``policy`` (``obs f32[D] -> action f32[2]``,
-    traceable) on ``case`` until the episode ends or ``max_steps`` steps, without auto-reset.
-
-    ``action_repeat`` (static, the policy's decision interval in env steps: a policy trained with
-    ``TrainConfig.action_repeat = k``) holds each action for ``k`` steps; every ``dt`` step is
-    still recorded and checked. The loop is a ``lax.while_loop`` over decisions that stops at
-    ``done``, so a short episode costs only its own steps. Returns a dict of arrays: ``x, y, yaw,
-    v, steer`` (``f32[max_steps + 1]``, the start first, valid up to index ``steps``),
-    ``success``, ``collision``, ``loose_success``, ``steps``. ``jax.vmap`` over stacked cases
-    plans a whole file in one call (the loop then runs until the longest episode ends; finished
-    lots are frozen).
-    """
-    max_steps = int(params.max_steps) if max_steps is None else int(max_steps)
-    repeat = int(action_repeat)
-    if repeat < 1:
-        raise ValueError(f"action_repeat must be >= 1, got {action_repeat}")
-    fields = ("x", "y", "yaw", "v", "steer")
-
-    def run(case: Case, key):
-        state = reset_to(params, case, key)
-        rows = {f: jnp.zeros((max_steps + 1,), jnp.float32).at[0].set(getattr(state.vehicle, f)) for f in fields}
-
-        def running(carry):
-            state, i, _ = carry
-            return (i < max_steps) & ~state.done
-
-        def body(carry):
-            state, i, rows = carry
-            action, _ = decide(params, state, policy(state.obs), repeat)
-
-            def sub(_, c):
-                st, j, rows = c
-                go = (j < max_steps) & ~st.done
-                nxt = _advance(params, st, action)
-                nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(go, a, b), nxt, st)
-                j = j + go
-                rows = {f: rows[f].at[j].set(getattr(nxt.vehicle, f)) for f in fields}
-                return nxt, j, rows
-
-            if repeat == 1:
-                nxt, j, rows = sub(0, (state, i, rows))
-            else:
-                nxt, j, rows = jax.lax.fori_loop(0, repeat, sub, (state, i, rows))
-            nxt = _observed(params, nxt, jax.random.fold_in(state.key, i))
-            return nxt, j, rows
-
-        final, _, rows = jax.lax.while_loop(running, body, (state, jnp.zeros((), jnp.int32), rows))
-        return {**rows, "success": final.info["success"], "collision": final.info["collision"],
-                "loose_success": final.info["loose_success"], "steps": final.info["steps"]}
-
-    return jax.jit(run)
-
-
-def trajectory_from_rollout(rows: dict, dt: float, method: str, time_s: float = 0.0) -> Trajectory:
-    """Cuts a rollout (one case, see :func:`make_rollout`) at its end and wraps it."""
-    rows = jax.device_get(rows)
-    n = int(rows["steps"]) + 1
-    t = np.arange(n) * dt
-    return Trajectory(t=t, **{k: rows[k][:n] for k in ("x", "y", "yaw", "v", "steer")},
-                      success=bool(rows["success"]), collision=bool(rows["collision"]), time_s=time_s,
-                      method=method, info={"loose_success": bool(rows["loose_success"]), "steps": int(rows["steps"])})
-
-
-def rollout(params: EnvParams, policy: Callable, case: Case, key=None, method: str = "policy",
-            max_steps: int | None = None, runner: Callable | None = None) -> Trajectory:
-    """Drives ``policy`` on ``case`` and returns the :class:`Trajectory`; ``time_s`` is the wall
-    time of the (already compiled, when ``runner`` is reused) rollout."""
-    runner = runner or make_rollout(params, policy, max_steps)
-    key = jax.random.key(0) if key is None else key
-    start = time.perf_counter()
-    rows = jax.block_until_ready(runner(case.strip(), key))
-    return trajectory_from_rollout(rows, float(params.dt), method, time.perf_counter() - start)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -12,7 +12,8 @@ import casekit
 import jaxpark
 import reference as ref
 from jaxpark.cases import pad_case
-from jaxpark.trajectory import Trajectory, check_trajectory, make_rollout, rollout
+from jaxpark.rollout import make_rollout, rollout
+from jaxpark.trajectory import Trajectory, check_trajectory
 
 DT = 0.1
 CONST = (0.6, 0.05)
