@@ -3,6 +3,7 @@
     python benchmarks/hybrid_astar.py                          # 100 sampled lots per scenario
     python benchmarks/hybrid_astar.py --n 20 --scenarios parallel --json out/ha.json
     python benchmarks/hybrid_astar.py --cases cases/unseen.json --set margin=0.1
+    python benchmarks/hybrid_astar.py --set time_limit_s=0     # node budget only (reproducible)
 
 Sampled lots come from ``jaxpark.sample_cases(name, n, seed)``; for ``mixed`` the moving
 obstacles are dropped (``case.replace(moving_mask=case.moving_mask & False)``), because the
@@ -15,8 +16,10 @@ collision-free with sub-steps, strictly parked). Per scenario it prints and save
 ``success`` (that rate), ``strict``/``loose``/``collision`` rates, ``planner_success`` (the
 planner's own verdict), planning wall time (``median_s``, ``p95_s``, ``mean_s``, ``max_s``) and
 CPU time (``cpu_median_s``, ``cpu_p95_s``: steadier when the machine is shared), mean path length,
-gear shifts and expansions, and the largest curvature against the car's limit. The machine's
-load average is recorded next to the timings, since it changes them.
+gear shifts and expansions, and the largest curvature against the car's limit, and how many
+searches stopped at the expansion limit and at the time limit. The machine's load average is
+recorded next to the timings, since it changes them (and, with a clock limit, which lots the
+planner solves; ``--set time_limit_s=0`` leaves only the node budget).
 """
 
 from __future__ import annotations
@@ -90,6 +93,8 @@ def summarize(records: list[dict]) -> dict:
         "mean_length_m": mean_ok("length_m"), "mean_gear_shifts": mean_ok("gear_shifts"),
         "mean_expansions": rate("expansions"), "mean_drive_s": mean_ok("drive_s"),
         "max_curvature_over_limit": float(curv),
+        "expansion_limit_stops": sum("expansion limit" in r["failure"] for r in records),
+        "time_limit_stops": sum("time limit" in r["failure"] for r in records),
         "failures": [{"name": r["name"], "reason": r["failure"]} for r in records if not r["ok"]],
     }
 

@@ -1,4 +1,4 @@
-# Hybrid A* with Reeds-Shepp shots (jaxpark.planners.hybrid_astar.HybridAStarConfig).
+# Hybrid A* with Reeds-Shepp shots (jaxpark.planners.hybrid_astar.HybridAStarConfig, in .config).
 # Load with jaxpark.planners.hybrid_astar.load_hybrid_astar_config("configs/hybrid_astar.yaml"),
 # or `python -m jaxpark.plan --method hybrid_astar --config configs/hybrid_astar.yaml --set key=value`.
 # Lengths in metres, times in seconds. These values equal the dataclass defaults.
@@ -44,7 +44,9 @@ refine_levels: 2          # a tree whose open list runs dry (cells too coarse fo
                           #    restarts on a grid twice as fine, at most this many times
 
 # --- Limits of one search.
-time_limit_s: 1.0         # s, budget of one search; the best partial path is returned when it runs out
+time_limit_s: 1.0         # s, budget of one search; the best partial path is returned when it runs out;
+                          #    0 = no clock: only max_expansions stops the search, so a plan does not
+                          #    depend on the machine (node_budget_config(); demonstrations)
 time_limit_clock: cpu     # cpu: this process's CPU time (the same budget on a busy shared machine);
                           #    wall: elapsed real time
 max_expansions: 20000     # node expansions over both trees

@@ -70,7 +70,8 @@ HALF_PI = 0.5 * math.pi
 _INV_TWO_PI = 1.0 / TWO_PI
 _ZERO = 10.0 * sys.float_info.epsilon  # OMPL's feasibility tolerance (normalised units)
 _TINY_SEGMENT = 1e-10  # metres; shorter segments get no samples of their own
-_CHUNK = 2048  # pose pairs per block in shortest_length (keeps the temporaries in cache)
+#: Pose pairs per block of :func:`shortest_length` (keeps the temporaries in cache).
+CHUNK = 2048
 _SCALAR_MAX = 4  # shortest_length evaluates up to this many pairs one by one (faster)
 
 # The two back ends of the formula code: Python floats with `math`, or NumPy arrays.
@@ -380,7 +381,7 @@ def shortest_length(starts, goals, radius: float) -> np.ndarray:
     """Shortest Reeds-Shepp path lengths for many pose pairs (vectorised; a planner heuristic).
 
     All 44 candidates are evaluated with NumPy array operations over the pairs and the
-    symmetries (in blocks of ``_CHUNK`` pairs); there is no Python loop over pairs, except that
+    symmetries (in blocks of ``CHUNK`` pairs); there is no Python loop over pairs, except that
     up to four pairs are evaluated one by one with the scalar code, which is faster for them.
 
     Args:
@@ -409,8 +410,8 @@ def shortest_length(starts, goals, radius: float) -> np.ndarray:
 
     x, y, phi = _unit_goals(starts, goals, radius, np)
     best = np.concatenate([
-        _shortest_unit(x[i : i + _CHUNK], y[i : i + _CHUNK], phi[i : i + _CHUNK])
-        for i in range(0, len(x), _CHUNK)
+        _shortest_unit(x[i : i + CHUNK], y[i : i + CHUNK], phi[i : i + CHUNK])
+        for i in range(0, len(x), CHUNK)
     ])
     return (best * radius).reshape(batch)
 

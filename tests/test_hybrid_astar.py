@@ -17,6 +17,10 @@ import jaxpark.cases
 import jaxpark.config
 from jaxpark import geometry
 from jaxpark.planners import hybrid_astar as ha
+from jaxpark.planners.hybrid_astar import search as ha_search
+from jaxpark.planners.hybrid_astar.arcs import ArcPath
+from jaxpark.planners.hybrid_astar.problem import Problem
+from jaxpark.planners.hybrid_astar.profile import timed_trajectory
 
 sys.path.insert(0, os.path.dirname(__file__))
 import casekit  # noqa: E402
@@ -74,7 +78,7 @@ def test_numpy_box_outside_lot_agrees_with_geometry():
 def test_planner_collision_check_is_the_simulators_footprint_test(lots):
     """The planner's vectorised check (margin 0) = footprint vs obstacles and walls in geometry."""
     case = lots["mixed"][0]
-    prob = ha._Problem(case, ha.HybridAStarConfig(margin=0.0))
+    prob = Problem(case, ha.HybridAStarConfig(margin=0.0))
     rng = np.random.default_rng(2)
     x, y, w = rng.uniform(0.0, 20.0, 4000), rng.uniform(0.0, 20.0, 4000), rng.uniform(-np.pi, np.pi, 4000)
     ours = prob.collides(x, y, w)
@@ -90,7 +94,7 @@ def test_planner_collision_check_is_the_simulators_footprint_test(lots):
     assert 0.2 < hit.mean() < 0.9
     assert np.count_nonzero(ours != hit) <= 2
     # Inflating can only add collisions.
-    wide = ha._Problem(case, ha.HybridAStarConfig(margin=0.2)).collides(x, y, w)
+    wide = Problem(case, ha.HybridAStarConfig(margin=0.2)).collides(x, y, w)
     assert np.all(wide >= ours) and wide.sum() > ours.sum()
 
 
@@ -111,8 +115,16 @@ def test_plan_parks_sampled_lots(plans, scenario):
         assert check.strict and check.collision_free and check.drivable
         assert traj.method == "hybrid_astar" and traj.time_s > 0
         info = traj.info
-        for key in ("expansions", "path_length_m", "gear_shifts", "max_curvature", "curvature_limit", "setup_s"):
-            assert key in info
+        assert "failure" not in info and info["moving_obstacles"] == "none"
+        assert info["solved_by"] in ("direct shot", "forward tree", "backward tree")
+        # A direct shot expands nothing; a tree expands at least one node, within the budget
+        # (checked once per round of one expansion in each of the two trees).
+        if info["solved_by"] == "direct shot":
+            assert info["expansions"] == 0 and info["nodes"] == 1
+        else:
+            assert 1 <= info["expansions"] <= CFG.max_expansions + 1 and info["nodes"] >= 3  # 2 roots + 1
+        sx, sy, syaw = (float(v) for v in np.asarray(case.start, np.float64))
+        assert (traj.x[0], traj.y[0]) == (sx, sy) and abs(traj.yaw[0] - syaw) < 1e-12
         assert info["max_curvature"] <= info["curvature_limit"]
         assert info["sweep_covered"]
         assert abs(info["path_length_m"] - check.length_m) < 1e-3 * max(1.0, check.length_m)
@@ -147,9 +159,9 @@ def test_speed_profile_limits_and_stops_at_gear_switches(plans):
 def test_profile_hits_every_steering_reversal_with_a_sample():
     """A sample interval must not straddle a left-to-right change (it would slip sideways)."""
     k = 1.0 / 4.0
-    path = ha._Path((1.0, 2.0, 0.3), [k, -k, k, 0.0, -k, 0.0, k, k / 2, -k, 0.0, k],
+    path = ArcPath((1.0, 2.0, 0.3), [k, -k, k, 0.0, -k, 0.0, k, k / 2, -k, 0.0, k],
                     [2.0, 0.37, 1.3, 0.5, 0.9, 0.03, 1.1, -0.4, -0.9, -0.07, -0.05])
-    t, x, y, yaw, v, steer = ha._timed_trajectory(path, 2.3, CFG)
+    t, x, y, yaw, v, steer = timed_trajectory(path, 2.3, CFG)
     dx, dy = np.diff(x), np.diff(y)
     dyaw = np.angle(np.exp(1j * np.diff(yaw)))
     mid = yaw[:-1] + 0.5 * dyaw
@@ -198,23 +210,97 @@ def test_walled_in_spot_fails_quickly(lots):
     assert not check.ok and check.collision_free and check.drivable  # a partial, valid trajectory
 
 
-def test_narrowed_spot_stops_at_the_time_limit(lots):
+def _narrowed_spot(case):
     """Walls along the spot's long sides and posts at its ends that leave 1.5 m (the car is
-    1.63 m wide): the 2-D grid cannot rule that out, so the search runs to its time limit and
-    returns its best partial trajectory, without raising."""
-    case = lots["perpendicular"][1]
+    1.63 m wide): the 2-D grid cannot rule that out, so the search runs until its budget is spent."""
     at, yaw, length, width = _spot_frame(case)
     gap, t = 0.05, 0.3
     boxes = [(*at(0.0, b * (0.5 * width + gap + 0.5 * t)), yaw, length + 1.0, t) for b in (1, -1)]
     boxes += [(*at(a * (0.5 * length + 0.3), b * 1.0), yaw, 0.5, 0.5) for a in (1, -1) for b in (1, -1)]
     case = _with_boxes(case, boxes)
     assert jaxpark.cases.case_problems(case) == []
+    return case
+
+
+def test_narrowed_spot_stops_at_the_time_limit(lots):
+    """With a clock limit the search stops there and returns its best partial trajectory,
+    without raising."""
+    case = _narrowed_spot(lots["perpendicular"][1])
     limit = 0.4
     traj = ha.plan(case, ha.HybridAStarConfig(time_limit_s=limit))
-    assert not traj.success and traj.info["failure"]
-    assert traj.info["cpu_s"] < limit + 0.3
+    assert not traj.success and traj.info["failure"] == f"time limit ({limit} s of cpu time) reached"
+    assert 0 < traj.info["expansions"] < ha.HybridAStarConfig().max_expansions
+    assert limit <= traj.info["cpu_s"] < limit + 0.3
     assert traj.x[0] == pytest.approx(float(case.start[0])) and traj.v[-1] == 0.0
     assert jaxpark.check_trajectory(case, traj).collision_free
+
+
+# ---------------------------------------------------------------------------------------------
+# The node budget: no clock, so a plan depends only on the case and the config.
+
+def _same_plan(a, b):
+    """Equal trajectories and search statistics (everything but the timings)."""
+    timing = ("cpu_s", "setup_s")
+    return (all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("t", "x", "y", "yaw", "v", "steer"))
+            and a.success == b.success and a.collision == b.collision
+            and {k: v for k, v in a.info.items() if k not in timing} == {k: v for k, v in b.info.items() if k not in timing})
+
+
+def test_node_budget_config():
+    cfg = ha.node_budget_config(curvature_scale=0.9, max_expansions=5000)
+    assert cfg == ha.HybridAStarConfig(curvature_scale=0.9, max_expansions=5000, time_limit_s=0.0)
+    assert ha.node_budget_config() == ha.HybridAStarConfig(time_limit_s=0.0)
+    with pytest.raises(TypeError):
+        ha.node_budget_config(time_limit_s=1.0)
+    assert ha.load_hybrid_astar_config(ha.DEFAULT_CONFIG_PATH, ["time_limit_s=0"]) == ha.node_budget_config()
+    with pytest.raises(ValueError, match="time_limit_s"):
+        ha.plan(jaxpark.cases.case_from_json(casekit.case_dict()), ha.HybridAStarConfig(time_limit_s=-1.0))
+
+
+def test_node_budget_plans_are_reproducible_and_ignore_the_clock(lots, monkeypatch):
+    """time_limit_s = 0: the same case plans to the same trajectory twice, and on a machine whose
+    CPU clock runs 100 s per reading (a very slow one) too; the default clock limit would stop it."""
+    case = lots["mixed"][1]
+    cfg = ha.node_budget_config()
+    first, second = ha.plan(case, cfg), ha.plan(case, cfg)
+    assert first.success and first.info["expansions"] > 10  # a real search, not a direct shot
+    assert _same_plan(first, second)
+    ticks = iter(range(10 ** 9))
+    monkeypatch.setattr(ha_search.time, "process_time", lambda: 100.0 * next(ticks))
+    assert _same_plan(ha.plan(case, cfg), first)
+    clocked = ha.plan(case, ha.HybridAStarConfig())
+    assert not clocked.success and clocked.info["failure"] == "time limit (1.0 s of cpu time) reached"
+
+
+def test_node_budget_stops_the_search(lots):
+    """A tiny max_expansions on a case the search cannot solve: unsuccessful, with the reason,
+    after exactly that many expansions (give or take the second tree's turn), reproducibly."""
+    case = _narrowed_spot(lots["perpendicular"][1])
+    cfg = ha.node_budget_config(max_expansions=50)
+    traj = ha.plan(case, cfg)
+    assert not traj.success and traj.info["failure"] == "expansion limit (50) reached"
+    assert 50 <= traj.info["expansions"] <= 51
+    check = jaxpark.check_trajectory(case, traj)
+    assert not check.ok and check.collision_free and check.drivable  # a partial, valid trajectory
+    assert _same_plan(ha.plan(case, cfg), traj)
+
+
+def test_planner_modules_import_no_jax():
+    """The planner is NumPy on the host: with jaxpark's package __init__ and jaxpark.trajectory
+    (which pull in the env) stubbed out, importing it loads neither JAX nor the env."""
+    code = (
+        "import sys, types\n"
+        f"pkg = types.ModuleType('jaxpark'); pkg.__path__ = [{os.path.join(ROOT, 'jaxpark')!r}]\n"
+        "traj = types.ModuleType('jaxpark.trajectory'); traj.Trajectory = object\n"
+        "sys.modules.update({'jaxpark': pkg, 'jaxpark.trajectory': traj})\n"
+        "import jaxpark.planners.hybrid_astar as ha\n"
+        "assert ha.plan and ha.node_budget_config\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'jaxlib', 'flax') or m == 'jaxpark.env')\n"
+        "print(bad)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
 
 
 def test_moving_obstacles_are_seen_at_t0():

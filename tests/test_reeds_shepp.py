@@ -56,7 +56,9 @@ def test_shortest_length_matches_ompl(radius):
 def _check_samples(start, goal, path, radius, step):
     x, y, yaw, direction, curvature = rs.sample_path(start, path, radius, step)
     m = len(x)
-    assert m >= 1 and all(a.shape == (m,) for a in (y, yaw, direction, curvature))
+    # The start, then each segment (1e-10 m or longer) cut into equal pieces of at most step.
+    pieces = [max(1, math.ceil(abs(d) / step - 1e-9)) for d in path.lengths if abs(d) >= 1e-10]
+    assert m == 1 + sum(pieces) and all(a.shape == (m,) for a in (y, yaw, direction, curvature))
     np.testing.assert_allclose([x[0], y[0]], start[:2], atol=1e-12)
     assert abs(_angle_diff(yaw[0], start[2])) < 1e-12
     # Ends at the goal.
@@ -173,10 +175,10 @@ def test_vectorised_equals_scalar():
     scalar = np.array([rs.shortest_path(s, g, radius).length for s, g in zip(starts, goals)])
     np.testing.assert_allclose(rs.shortest_length(starts, goals, radius), scalar,
                                rtol=1e-9, atol=1e-9)
-    # More than one block of _CHUNK pairs, and the small-batch (scalar) branch.
-    many_s, many_g = _random_pairs(2 * rs._CHUNK + 17, seed=4)
+    # More than one block of CHUNK pairs, and the small-batch (scalar) branch.
+    many_s, many_g = _random_pairs(2 * rs.CHUNK + 17, seed=4)
     many = rs.shortest_length(many_s, many_g, radius)
-    for i in (0, 1, rs._CHUNK, len(many) - 1):
+    for i in (0, 1, rs.CHUNK, len(many) - 1):
         assert abs(many[i] - rs.shortest_path(many_s[i], many_g[i], radius).length) < 1e-9
     np.testing.assert_allclose(rs.shortest_length(many_s[:2], many_g[:2], radius), many[:2],
                                rtol=1e-12)
