@@ -18,14 +18,14 @@ Methods:
   own ``time_s`` (the once-per-process Reeds-Shepp table build is reported apart as ``setup_s``).
 - ``sac``, ``dqn``, ``ddqn``: the shipped policy ``POLICIES_DIR/{method}_{scenario}`` (falling back
   to ``{method}_mixed``, or the directory given by ``--policy METHOD=DIR``), loaded with
-  ``jaxpark.policies.load_policy`` and driven by :func:`jaxpark.make_rollout` (deterministic
+  ``jaxpark.policies.load_policy`` and driven by the one decision loop (deterministic
   actions, the policy's own ``EnvConfig``; no auto-reset) until it parks, collides or runs out of
   ``max_steps``. The rollout is compiled once first (``compile_s``, reported apart), then every
   case is timed on its own with ``block_until_ready``. A method whose policy directory is
   missing is skipped with a warning.
 
 ``--batched`` also plans all cases of a scenario in one vmapped, jitted call
-(``jax.vmap`` of ``make_rollout`` over ``jaxpark.stack_cases``) and reports cases per second.
+(:func:`jaxpark.rollout.rollout_cases` with the whole group as one batch) and reports cases per second.
 
 Per method and scenario: ``n``, ``median_s``, ``p95_s`` (planning wall time per case),
 ``strict_success``, ``loose_success``, ``collision_rate``, mean path length, gear shifts, final
@@ -43,7 +43,7 @@ import json
 import os
 import platform
 import sys
-import time
+import types
 import warnings
 from typing import Sequence
 
@@ -52,8 +52,10 @@ import numpy as np
 import jax
 
 import jaxpark
-from jaxpark.cases import Case, pad_case
-from jaxpark.trajectory import Trajectory, check_trajectory, make_rollout, rollout
+from jaxpark.cases import Case
+from jaxpark.planners.dispatch import hybrid_astar_planner, policy_planner
+from jaxpark.rollout import rollout_cases
+from jaxpark.trajectory import Trajectory, check_trajectory
 
 LEARNED = ("sac", "dqn", "ddqn")
 ALL_METHODS = ("hybrid_astar",) + LEARNED
@@ -107,13 +109,6 @@ def collect_cases(files: Sequence[str], scenarios: Sequence[str] | None, n: int,
     return groups
 
 
-def _common_capacity(cases: Sequence[Case]) -> list[Case]:
-    """Pads a group to one capacity, so one compiled rollout serves all of it."""
-    n = max(c.capacity[0] for c in cases)
-    m = max(c.capacity[1] for c in cases)
-    return [pad_case(c, n, m) for c in cases]
-
-
 # ---------------------------------------------------------------------------------------------
 # Judging and summarising.
 
@@ -149,13 +144,9 @@ def summarize(records: list[dict]) -> dict:
 # Methods.
 
 def run_hybrid(cases: list[Case], config) -> tuple[list[dict], dict]:
-    from jaxpark.planners import hybrid_astar
-    records, setup = [], 0.0
-    for case in cases:
-        traj = hybrid_astar.plan(case, config)
-        setup = max(setup, float(traj.info.get("setup_s", 0.0)))
-        records.append(judge(case, traj))
-    return records, {"setup_s": setup}
+    planner = hybrid_astar_planner(config)
+    records = [judge(case, traj) for case, traj in zip(cases, planner.plan(cases))]
+    return records, {"setup_s": planner.compile_s}
 
 
 def _policies_module():
@@ -164,51 +155,37 @@ def _policies_module():
 
 
 def load_learned(policy_dir: str, method: str, max_steps: int | None):
-    """``(policy, params)`` of a policy directory (``params`` from its ``EnvConfig``)."""
+    """A policy directory's policy (its own ``EnvConfig``, ``max_steps`` overridden when given)."""
     policy = _policies_module().load_policy(policy_dir)
     got = getattr(policy, "method", method)
     if got != method:
         warnings.warn(f"{policy_dir} holds a {got!r} policy, benchmarked under {method!r}")
-    config = policy.env_config
     if max_steps:
-        config = dataclasses.replace(config, max_steps=int(max_steps))
-    return policy, jaxpark.make_params(config)
+        config = dataclasses.replace(policy.env_config, max_steps=int(max_steps))
+        policy = types.SimpleNamespace(method=got, env_config=config, act=policy.act, action_repeat=policy.action_repeat)
+    return policy
 
 
-def run_learned(method: str, policy, params, cases: list[Case], seed: int, batched: bool,
-                runner=None) -> tuple[list[dict], dict]:
-    """Times ``policy`` on each case (after one compiling call, ``compile_s``); ``runner`` is a
-    :func:`jaxpark.make_rollout` of the same policy to reuse (it compiles once per shape)."""
-    runner = runner or make_rollout(params, policy.act, action_repeat=policy.action_repeat)
-    padded = _common_capacity(cases)
-    key = jax.random.key(seed)
-    start = time.perf_counter()
-    jax.block_until_ready(runner(padded[0].strip(), key))
-    extra = {"compile_s": time.perf_counter() - start}
-    records = []
-    for case, p in zip(cases, padded):
-        traj = rollout(params, policy.act, p, key=key, method=method, runner=runner)
-        records.append(judge(case, traj))
+def run_learned(method: str, policy, cases: list[Case], seed: int, batched: bool) -> tuple[list[dict], dict]:
+    """Times ``policy`` on each case on its own (after one compiling call, ``compile_s``),
+    through the planner interface every command uses (:mod:`jaxpark.planners.dispatch`)."""
+    planner = policy_planner(policy, method, seed)
+    records = [judge(case, traj) for case, traj in zip(cases, planner.plan(cases))]
+    extra = {"compile_s": planner.compile_s}
     if batched:
-        extra["batched"] = run_batched(params, policy, padded, seed)
+        extra["batched"] = run_batched(policy, cases, seed)
     return records, extra
 
 
-def run_batched(params, policy, cases: list[Case], seed: int) -> dict:
+def run_batched(policy, cases: list[Case], seed: int) -> dict:
     """All ``cases`` in one vmapped jitted rollout: compile, then one timed call."""
-    batch = jaxpark.stack_cases(cases)
-    keys = jax.random.split(jax.random.key(seed), len(cases))
-    fn = jax.jit(jax.vmap(make_rollout(params, policy.act, action_repeat=policy.action_repeat)))
-    start = time.perf_counter()
-    jax.block_until_ready(fn(batch, keys))
-    compile_s = time.perf_counter() - start
-    start = time.perf_counter()
-    rows = jax.block_until_ready(fn(batch, keys))
-    wall = time.perf_counter() - start
-    rows = jax.device_get(rows)
-    return {"n": len(cases), "compile_s": compile_s, "wall_s": wall, "cases_per_s": len(cases) / wall,
-            "env_strict_success": float(np.mean(rows["success"])),
-            "env_loose_success": float(np.mean(rows["loose_success"]))}
+    timing: dict = {}
+    params = jaxpark.make_params(policy.env_config)
+    rows = [r for _, _, r in rollout_cases(params, policy.act, cases, policy.action_repeat, seed, len(cases), timing)]
+    wall = timing["run_s"]
+    return {"n": len(cases), "compile_s": timing["compile_s"], "wall_s": wall, "cases_per_s": len(cases) / wall,
+            "env_strict_success": float(np.mean([r["success"] for r in rows])),
+            "env_loose_success": float(np.mean([r["loose_success"] for r in rows]))}
 
 
 def policy_dir_for(method: str, scenario: str, policies_dir: str, overrides: dict[str, str]) -> tuple[str | None, str]:
@@ -411,7 +388,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
                 warnings.warn(f"skipping {method}: {msg}")
                 results["skipped"][method] = msg
                 continue
-            loaded: dict = {}  # policy dir -> (policy, params, runner), shared by the scenarios that use it
+            loaded: dict = {}  # policy dir -> policy, shared by the scenarios that use it
             for sc in scen_order:
                 policy_dir, note = found[sc]
                 if policy_dir is None:
@@ -422,15 +399,13 @@ def main(argv: Sequence[str] | None = None) -> dict:
                     log(f"{method} / {sc}: {note}")
                 if policy_dir not in loaded:
                     try:
-                        policy, params = load_learned(policy_dir, method, args.max_steps)
+                        loaded[policy_dir] = load_learned(policy_dir, method, args.max_steps)
                     except (ImportError, FileNotFoundError, OSError, ValueError, KeyError) as e:
                         warnings.warn(f"skipping {method} on {sc}: cannot load {policy_dir}: {e}")
                         results["skipped"][f"{method}/{sc}"] = f"cannot load {policy_dir}: {e}"
                         continue
-                    loaded[policy_dir] = (policy, params, make_rollout(params, policy.act, action_repeat=policy.action_repeat))
-                policy, params, runner = loaded[policy_dir]
                 log(f"{method} / {sc}: {len(groups[sc])} cases, policy {policy_dir}")
-                records, extra = run_learned(method, policy, params, groups[sc], args.seed, args.batched, runner)
+                records, extra = run_learned(method, loaded[policy_dir], groups[sc], args.seed, args.batched)
                 by_scen[sc] = {**summarize(records), **extra, "policy": policy_dir, "per_case": records}
         if by_scen:
             results["methods"][method] = by_scen

@@ -20,8 +20,10 @@ Methods:
   YAML (default: ``configs/hybrid_astar.yaml`` when present, else the built-in defaults) and
   ``--set key=value`` overrides its keys.
 - ``sac``, ``dqn``, ``ddqn``: the policy in ``--policy DIR`` (``jaxpark.policies.load_policy``)
-  rolled out by the simulator (``jaxpark.make_rollout``), compiled once for the whole file;
-  ``--set key=value`` overrides fields of the policy's ``EnvConfig`` (e.g. ``max_steps=500``).
+  driven by the one decision loop (:mod:`jaxpark.planners.dispatch`), compiled once for the
+  whole file, case ``i`` with the noise key of ``evaluate`` (so ``plan`` and ``evaluate --cases``
+  agree case for case for the same ``--seed``); ``--set key=value`` overrides fields of the
+  policy's ``EnvConfig`` (e.g. ``max_steps=500``).
 
 Exit status: 0 on success (whatever the planning results), 2 on a usage error, a bad case file
 (the message names the file, case and field), a bad config or an unloadable policy.
@@ -30,15 +32,12 @@ Exit status: 0 on success (whatever the planning results), 2 on a usage error, a
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import re
 import sys
-import time
 
-METHODS = ("sac", "dqn", "ddqn", "hybrid_astar")
-LEARNED = ("sac", "dqn", "ddqn")
+from jaxpark.planners.dispatch import LEARNED, METHODS
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -51,7 +50,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--config", metavar="YAML", help="Hybrid A* config (hybrid_astar only)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="config override (repeatable): Hybrid A* keys, or EnvConfig keys for learned methods")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulator's sensor noise (learned methods)")
+    p.add_argument("--seed", type=int, default=12345,
+                   help="seed of the sensor noise (learned methods; the same default and keys as evaluate)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -84,58 +84,6 @@ def case_record(case, traj) -> dict:
     }
 
 
-def _hybrid_planner(args):
-    """``(plan(case) -> Trajectory, config, config dict)`` for Hybrid A*."""
-    from jaxpark.config import to_dict
-    from jaxpark.planners import hybrid_astar
-
-    path = args.config
-    if path is None and os.path.exists(hybrid_astar.DEFAULT_CONFIG_PATH):
-        path = hybrid_astar.DEFAULT_CONFIG_PATH
-    cfg = hybrid_astar.load_hybrid_astar_config(path, args.overrides)
-    return (lambda case: hybrid_astar.plan(case, cfg)), cfg, to_dict(cfg)
-
-
-def _learned_planner(args, cases):
-    """``(plan(case) -> Trajectory, compile_s, config dict)`` for a learned policy."""
-    import jax
-
-    from jaxpark.config import apply_overrides, to_dict
-    from jaxpark.env import make_params
-    from jaxpark.trajectory import make_rollout, trajectory_from_rollout
-
-    try:
-        from jaxpark import policies
-    except ImportError as e:
-        raise RuntimeError(f"--method {args.method} needs jaxpark.policies (load_policy), which is not "
-                           f"importable here: {e}") from None
-    try:
-        policy = policies.load_policy(args.policy)
-    except (ValueError, OSError) as e:
-        raise RuntimeError(f"cannot load the policy in {args.policy}: {e}") from None
-    got = getattr(policy, "method", args.method)
-    if got and got != args.method:
-        print(f"warning: {args.policy} holds a {got!r} policy, run as --method {args.method}", file=sys.stderr)
-    n = max(c.capacity[0] for c in cases)
-    m = max(c.capacity[1] for c in cases)
-    env_config = apply_overrides(policy.env_config, args.overrides)
-    env_config = dataclasses.replace(env_config, max_obstacles=max(env_config.max_obstacles, n),
-                                     max_moving=max(env_config.max_moving, m))
-    params = make_params(env_config)
-    runner = make_rollout(params, policy.act, action_repeat=policy.action_repeat)
-    key = jax.random.PRNGKey(args.seed)
-    start = time.perf_counter()
-    compiled = runner.lower(cases[0].strip(), key).compile()
-    compile_s = time.perf_counter() - start
-
-    def plan(case):
-        t = time.perf_counter()
-        rows = jax.block_until_ready(compiled(case.strip(), key))
-        return trajectory_from_rollout(rows, float(env_config.dt), args.method, time.perf_counter() - t)
-
-    return plan, compile_s, to_dict(env_config)
-
-
 def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
@@ -160,13 +108,17 @@ def main(argv=None) -> int:
     names = [safe_name(c.name) for c in cases]
     if len(set(names)) != len(names):
         return _fail(f"{args.cases}: case names collide once made file names: {names}")
+    from jaxpark.planners.dispatch import make_planner
+
     try:
         if args.method == "hybrid_astar":
-            plan, cfg, config = _hybrid_planner(args)
-            compile_s = 0.0
+            planner = make_planner("hybrid_astar", config=args.config, overrides=args.overrides)
         else:
-            plan, compile_s, config = _learned_planner(args, cases)
-    except (ConfigError, RuntimeError) as e:
+            planner = make_planner(args.method, policy=args.policy, overrides=args.overrides, seed=args.seed)
+            got = getattr(planner.policy, "method", args.method)
+            if got and got != args.method:
+                print(f"warning: {args.policy} holds a {got!r} policy, run as --method {args.method}", file=sys.stderr)
+    except (ConfigError, ValueError) as e:
         return _fail(str(e))
     try:
         os.makedirs(args.out, exist_ok=True)
@@ -174,12 +126,10 @@ def main(argv=None) -> int:
         return _fail(f"cannot create --out {args.out}: {e}")
 
     records = {}
+    trajectories = planner.plan(cases)
     for case, fname in tqdm(list(zip(cases, names)), desc=f"{args.method}", unit="case", file=sys.stderr,
                             disable=args.no_progress):
-        traj = plan(case)
-        if args.method == "hybrid_astar":
-            # The Reeds-Shepp table is built once per process, on the first case.
-            compile_s = max(compile_s, float(traj.info.get("setup_s", 0.0)))
+        traj = next(trajectories)
         traj.save_csv(os.path.join(args.out, fname + ".csv"))
         records[case.name] = dict(case_record(case, traj), csv=fname + ".csv")
 
@@ -187,11 +137,11 @@ def main(argv=None) -> int:
     times = sorted(r["time_s"] for r in records.values())
     frac = lambda key: sum(bool(r[key]) for r in records.values()) / n
     summary = {
-        "method": args.method, "compile_s": round(compile_s, 6), "cases": records,
+        "method": args.method, "compile_s": round(planner.compile_s, 6), "cases": records,
         "n": n, "strict_success": frac("strict"), "loose_success": frac("loose"),
         "collision_rate": frac("collision"), "median_time_s": times[n // 2] if n % 2 else 0.5 * (times[n // 2 - 1] + times[n // 2]),
         "max_time_s": times[-1], "cases_file": os.path.abspath(args.cases),
-        "policy": os.path.abspath(args.policy) if args.policy else None, "config": config,
+        "policy": os.path.abspath(args.policy) if args.policy else None, "config": planner.config,
     }
     with open(os.path.join(args.out, "summary.json"), "w", encoding="utf-8") as f:
         json.dump(_jsonable(summary), f, indent=1)

@@ -1,0 +1,130 @@
+"""One planner interface for every method: Hybrid A* and the learned policies plan cases alike.
+
+>>> planner = make_planner("sac", policy="policies/sac_perpendicular", seed=0)
+>>> for case, traj in zip(cases, planner.plan(cases)):     # one Trajectory per case, in order
+...     traj.time_s                                        # that case's planning wall time (s)
+>>> planner.compile_s                                      # the one-time cost before the first case
+
+``python -m jaxpark.plan``, ``python -m jaxpark.render`` and ``benchmarks/plan_time.py`` all plan
+through this module. A learned policy is driven by the one decision loop,
+:func:`jaxpark.rollout.rollout_cases`, with the per-case noise keys of ``evaluate``, one case per
+call so that each case is timed on its own: ``plan`` and ``evaluate --cases`` give the same
+outcome for every case with the same seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import os
+from typing import Any, Callable, Iterator, Sequence
+
+from jaxpark.cases import Case
+from jaxpark.trajectory import Trajectory
+
+LEARNED = ("sac", "dqn", "ddqn")
+METHODS = LEARNED + ("hybrid_astar",)
+
+
+@dataclasses.dataclass
+class Planner:
+    """A method ready to plan. ``plan(cases)`` yields each case's :class:`Trajectory` (its
+    ``time_s`` is that case's planning wall time); ``compile_s`` is the one-time cost before the
+    first case (jit compilation, or Hybrid A*'s Reeds-Shepp table), known once planning began;
+    ``config`` is what the method ran with (JSON-ready)."""
+
+    method: str
+    config: dict
+    run: Callable[["Planner", Sequence[Case]], Iterator[Trajectory]]
+    compile_s: float = 0.0
+    policy: Any = None
+
+    def plan(self, cases: Sequence[Case]) -> Iterator[Trajectory]:
+        return self.run(self, list(cases))
+
+
+def hybrid_astar_planner(config=None, overrides: Sequence[str] = ()) -> Planner:
+    """Hybrid A* with ``config`` (a ``HybridAStarConfig``, a YAML path, or None for
+    ``configs/hybrid_astar.yaml`` when present, else the built-in defaults) and ``key=value``
+    ``overrides``; a bad config raises ``jaxpark.config.ConfigError``."""
+    from jaxpark.config import to_dict
+    from jaxpark.planners import hybrid_astar
+
+    if config is None or isinstance(config, (str, os.PathLike)):
+        path = config
+        if path is None and os.path.exists(hybrid_astar.DEFAULT_CONFIG_PATH):
+            path = hybrid_astar.DEFAULT_CONFIG_PATH
+        config = hybrid_astar.load_hybrid_astar_config(path, overrides)
+    elif overrides:
+        from jaxpark.config import apply_overrides
+        config = apply_overrides(config, overrides)
+
+    def run(planner: Planner, cases: list[Case]) -> Iterator[Trajectory]:
+        for case in cases:
+            traj = hybrid_astar.plan(case, config)
+            # The Reeds-Shepp table is built once per process, on the first case.
+            planner.compile_s = max(planner.compile_s, float(traj.info.get("setup_s", 0.0)))
+            yield traj
+
+    return Planner(method="hybrid_astar", config=to_dict(config), run=run)
+
+
+def policy_planner(policy, method: str | None = None, seed: int = 0, batch: int = 1) -> Planner:
+    """A learned policy (anything with ``env_config``, ``act(obs)`` and ``action_repeat``, such
+    as :func:`jaxpark.policies.load_policy`'s) driven on each case by the one decision loop, with
+    the noise key of case ``i`` of :func:`jaxpark.rollout.case_keys` (``seed``); ``batch``
+    cases per call (1: every case timed on its own)."""
+    from jaxpark.config import to_dict
+    from jaxpark.env import make_params
+    from jaxpark.rollout import rollout_cases, trajectory_from_rollout
+
+    method = method or getattr(policy, "method", "policy")
+    params = make_params(policy.env_config)
+    dt = float(policy.env_config.dt)
+
+    def run(planner: Planner, cases: list[Case]) -> Iterator[Trajectory]:
+        timing: dict = {}
+        for _, _, rows in rollout_cases(params, policy.act, cases, policy.action_repeat, seed, batch, timing):
+            planner.compile_s = timing.get("compile_s", 0.0)
+            yield trajectory_from_rollout(rows, dt, method, float(rows["time_s"]))
+
+    return Planner(method=method, config=to_dict(policy.env_config), run=run, policy=policy)
+
+
+def load_policy(directory: str, overrides: Sequence[str] = ()):
+    """:func:`jaxpark.policies.load_policy` of ``directory`` deployed with env ``overrides``
+    (``key=value`` on its ``EnvConfig``); a ``ValueError`` that names the directory if it cannot."""
+    # importlib, so that a stand-in module placed in sys.modules (tests) is found.
+    policies = importlib.import_module("jaxpark.policies")
+    if not os.path.isdir(directory):
+        raise ValueError(f"no policy directory {directory!r}")
+    try:
+        policy = policies.load_policy(directory)
+    except (ValueError, OSError) as e:
+        raise ValueError(f"cannot load the policy in {directory}: {e}") from None
+    return policy.with_env(overrides) if overrides else policy
+
+
+def make_planner(method: str, policy=None, config=None, overrides: Sequence[str] = (), seed: int = 0,
+                 batch: int = 1) -> Planner:
+    """The :class:`Planner` of ``method`` (one of :data:`METHODS`). Learned methods need
+    ``policy`` (a directory or a loaded policy; ``overrides`` then change its env); Hybrid A*
+    takes ``config`` and ``overrides`` of its own config."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if method == "hybrid_astar":
+        if policy is not None:
+            raise ValueError("a policy is only for the learned methods (sac, dqn, ddqn)")
+        return hybrid_astar_planner(config, overrides)
+    if policy is None:
+        raise ValueError(f"method {method!r} needs a policy directory (a trained policy)")
+    if config is not None:
+        raise ValueError("config is the Hybrid A* config; change a learned policy's env with overrides")
+    if isinstance(policy, (str, os.PathLike)):
+        policy = load_policy(os.fspath(policy), overrides)
+    elif overrides:
+        policy = policy.with_env(overrides)
+    return policy_planner(policy, method, seed, batch)
+
+
+__all__ = ["LEARNED", "METHODS", "Planner", "hybrid_astar_planner", "policy_planner", "load_policy", "make_planner"]
