@@ -74,8 +74,17 @@ def test_round_trip(tmp_path, sampled_lots):
 def test_invalid_json(tmp_path):
     msg = _error(tmp_path, raw='{"format": "jaxpark-cases/1", "cases": [')
     assert "JSON" in msg
-    msg = _error(tmp_path, raw=b"\xff\xfe".decode("latin-1"), name="latin.json")
-    assert "latin.json" in msg
+    # a file in Latin-1 (not UTF-8): refused as such, with the byte's position
+    latin = tmp_path / "latin.json"
+    text = json.dumps({"format": casekit.FORMAT, "cases": [casekit.case_dict(name="caf\u00e9")]}, ensure_ascii=False)
+    latin.write_bytes(text.encode("latin-1"))
+    with pytest.raises(CaseError) as e:
+        jaxpark.load_cases(latin)
+    msg = str(e.value)
+    assert str(latin) in msg and "UTF-8" in msg and "0xe9" in msg, msg
+    # the same text in UTF-8 loads, the name intact
+    latin.write_bytes(text.encode("utf-8"))
+    assert jaxpark.load_cases(latin)[0].name == "caf\u00e9"
 
 
 def test_missing_file(tmp_path):
@@ -169,11 +178,17 @@ def test_start_overlapping_an_obstacle(tmp_path):
     case = casekit.case_dict(name="ovm", moving=[{"x": 4.0, "y": 8.0, "yaw": 0.0, "length": 0.5, "width": 0.5,
                                                   "vx": 1.0, "vy": 0.0}])
     _assert_names(_error(tmp_path, [case]), "ovm", "start")
-    # just clear (1 mm) is fine
+    # just clear (1 mm) is fine; 1 mm into the nose is not
     rc = ref.DEFAULT_CAR
     front = 4.0 + rc.wheelbase + rc.front_overhang
     ok = casekit.case_dict(name="ok", obstacles=[{"x": front + 0.501, "y": 8.0, "yaw": 0.0, "length": 1.0, "width": 1.0}])
-    assert casekit.load_one(tmp_path, ok).name == "ok"
+    loaded = casekit.load_one(tmp_path, ok)
+    np.testing.assert_allclose(np.asarray(loaded.obstacles)[np.asarray(loaded.obstacle_mask)],
+                               [[front + 0.501, 8.0, 0.0, 1.0, 1.0]], rtol=1e-6)
+    touching = casekit.case_dict(name="touch", obstacles=[{"x": front + 0.499, "y": 8.0, "yaw": 0.0, "length": 1.0, "width": 1.0}])
+    msg = _error(tmp_path, [touching])
+    _assert_names(msg, "touch", "start")
+    assert "obstacles[0]" in msg
 
 
 @pytest.mark.parametrize("start", [{"x": 0.3, "y": 8.0, "yaw": 0.0},          # rear overhang through the left wall
@@ -206,7 +221,8 @@ def test_duplicate_names(tmp_path):
     msg = _error(tmp_path, [casekit.case_dict(name="twin"), casekit.case_dict(name="other"),
                             casekit.case_dict(name="twin")])
     _assert_names(msg, "twin", "name")
-    assert "#2" in msg or "#0" in msg
+    assert "#2" in msg and "duplicates case #0" in msg          # the second one, naming the first
+    assert "other" not in msg
 
 
 def test_bad_name_and_scenario(tmp_path):
@@ -252,14 +268,28 @@ def test_crowded_case_loads_and_runs(tmp_path, perp_env):
     assert int(np.asarray(case.obstacle_mask).sum()) == 32 and int(np.asarray(case.moving_mask).sum()) == 8
     s = perp_env.reset_to(case, jax.random.key(0))
     assert s.obs.shape == (perp_env.obs_dim,)
-    assert s.case.obstacles.shape[0] >= 32 and s.moving.shape[0] >= 8
+    # all 32 + 8 boxes reach the state (padding, if any, masked out)
+    np.testing.assert_allclose(np.asarray(s.case.obstacles)[np.asarray(s.case.obstacle_mask)],
+                               np.asarray(case.obstacles), atol=1e-6)
+    assert int(np.asarray(s.case.moving_mask).sum()) == 8
     for _ in range(5):
         s = perp_env.step(s, jnp.array([0.2, 0.5]))
     assert int(s.info["steps"]) == 5 and not bool(s.info["collision"])
-    grid = np.asarray(s.obs[9 + perp_env.params.n_rays:])
-    assert grid.sum() > 0
-    moved = np.asarray(s.moving)[:8, :2] - np.asarray(case.moving)[:8, :2]
-    np.testing.assert_allclose(moved, np.asarray(case.moving)[:8, 5:7] * 0.5, atol=1e-5)
+    moving = np.asarray(s.moving)[np.asarray(s.case.moving_mask)]
+    moved = moving[:, :2] - np.asarray(case.moving)[:, :2]
+    np.testing.assert_allclose(moved, np.asarray(case.moving)[:, 5:7] * 0.5, atol=1e-5)
+    # the sensors see them: LiDAR and grid equal the float64 reference at the state's pose
+    R = perp_env.params.n_rays
+    v = s.vehicle
+    rc = ref.ref_case(case)
+    lidar, grid = ref.sensors(ref.RefParams(), rc, float(v.x), float(v.y), float(v.yaw), moving.astype(np.float64))
+    np.testing.assert_allclose(np.asarray(s.info["lidar"], np.float64), lidar, atol=1e-4)
+    got = np.asarray(s.obs[9 + R:]).reshape(grid.shape)
+    assert np.sum(got != grid) <= 2, np.argwhere(got != grid)   # cell centres on a box edge may flip
+    # ... and the boxes are what makes the difference: without them the reference sees less
+    bare = ref.ref_case(case.replace(obstacle_mask=np.zeros(32, bool)))
+    lidar0, grid0 = ref.sensors(ref.RefParams(), bare, float(v.x), float(v.y), float(v.yaw), np.zeros((0, 7)))
+    assert np.sum(np.abs(lidar - lidar0) > 0.1) >= 8 and np.sum(grid != grid0) >= 4
     # more boxes than the default capacity pad the whole file to the larger size
     many = casekit.crowded_case("many")
     many["obstacles"].append({"x": 18.5, "y": 10.5, "yaw": 0.0, "length": 0.5, "width": 0.5})

@@ -141,6 +141,22 @@ def test_box_inside_box():
     assert bool(inside_box(f32([10, 2.5, math.pi / 2, 3.57, 1.63]), spot))
     assert not bool(inside_box(f32([10, 2.8, math.pi / 2, 3.57, 1.63]), spot))
     assert not bool(inside_box(f32([10, 2.5, math.pi / 2 + 0.3, 3.57, 1.63]), spot))
+    # random pairs against the reference (all four corners in the outer box), float32 ties left out
+    rng = np.random.default_rng(7)
+    n = 4000
+    outer = np.c_[rng.uniform(-2, 2, (n, 2)), rng.uniform(-4, 4, n), rng.uniform(2.0, 5.0, (n, 2))].astype(np.float32)
+    inner = np.c_[outer[:, :2] + rng.uniform(-1, 1, (n, 2)), outer[:, 2] + rng.normal(0, 0.2, n),
+                  outer[:, 3:] * rng.uniform(0.3, 1.0, (n, 2))].astype(np.float32)
+    got = np.asarray(inside_box(f32(inner), f32(outer)))
+    o64, c = outer.astype(np.float64), ref.box_corners(inner.astype(np.float64))
+    want = np.all(ref.points_in_box(c[..., 0], c[..., 1], o64[:, None, :]), axis=1)
+    cs, sn = np.cos(o64[:, 2])[:, None], np.sin(o64[:, 2])[:, None]
+    rx, ry = c[..., 0] - o64[:, :1], c[..., 1] - o64[:, 1:2]
+    margin = np.minimum(np.abs(np.abs(rx * cs + ry * sn) - o64[:, 3:4] / 2),
+                        np.abs(np.abs(-rx * sn + ry * cs) - o64[:, 4:5] / 2)).min(1)
+    ok = margin > 1e-4
+    assert 0.2 < want[ok].mean() < 0.8
+    np.testing.assert_array_equal(got[ok], want[ok])
 
 
 # ----------------------------------------------------------------------------------------------

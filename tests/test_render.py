@@ -1,20 +1,142 @@
 """jaxpark.render: pictures (PNG), animations (GIF), learning curves and the CLI's errors.
 
+The pictures are checked by their pixels, not only their file headers: every figure the module
+saves is captured (``Figure.savefig`` is wrapped), so a world point ``(x, y)`` of an axes maps to
+the pixel it must land on through ``ax.transData``; the colours are the module's own constants.
+
 Kept small for a loaded 2-core machine: one sampled perpendicular case file with two lots, one
-short rollout of a constant policy (cheap sensors), a handful of GIF frames.
+short rollout of a constant policy (cheap sensors), hand-made trajectories, a handful of GIF frames.
 """
 
 import json
 import math
 
 import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
 import pytest
+from matplotlib.colors import to_rgb
+from matplotlib.figure import Figure
+from PIL import Image
 
+import casekit
 import jaxpark
 from jaxpark import render
+from jaxpark.trajectory import Trajectory
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+DT = 0.1
+FOOT_OFF = 0.5 * 3.57 - 0.55          # rear axle -> footprint centre of the default car (DESIGN §1)
 
+
+# ---------------------------------------------------------------------------------------------
+# Pixel helpers.
+
+def rgb(colour):
+    return np.array(to_rgb(colour)) * 255.0
+
+
+def _rgb255(colour):
+    """A matplotlib colour, or an RGB array already in 0..255."""
+    return np.asarray(colour, float) if isinstance(colour, np.ndarray) else rgb(colour)
+
+
+def over(top, alpha, bottom):
+    """``top`` painted with ``alpha`` over ``bottom`` (colours or RGB arrays), as Agg blends."""
+    return alpha * rgb(top) + (1 - alpha) * _rgb255(bottom)
+
+
+def read_rgb(path, frame=0):
+    with Image.open(path) as im:
+        im.seek(frame)
+        return np.asarray(im.convert("RGB"), np.float64)
+
+
+def near(img, colour, tol):
+    """Pixels within ``tol`` (per channel, 0..255) of ``colour``."""
+    return np.max(np.abs(img - _rgb255(colour)), axis=-1) <= tol
+
+
+class Mapping:
+    """World (data) coordinates of a saved figure's axes -> pixel (row, col) of its image."""
+
+    def __init__(self, fig, shape):
+        self.fig, (self.h, self.w) = fig, shape[:2]
+
+    def px(self, ax, x, y):
+        pts = np.stack(np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float)), -1).reshape(-1, 2)
+        frac = self.fig.transFigure.inverted().transform(ax.transData.transform(pts))
+        rows = np.round((1 - frac[:, 1]) * self.h - 0.5).astype(int)
+        cols = np.round(frac[:, 0] * self.w - 0.5).astype(int)
+        return rows, cols
+
+    def scale(self, ax):
+        """Pixels per world unit along x (equal aspect: along y too)."""
+        _, c = self.px(ax, [0.0, 1.0], [0.0, 0.0])
+        return float(c[1] - c[0])
+
+    def region(self, ax):
+        """Slices of the image inside ``ax``'s area."""
+        x0, y0, x1, y1 = ax.get_position().extents
+        return (slice(int(math.ceil((1 - y1) * self.h)), int((1 - y0) * self.h)),
+                slice(int(math.ceil(x0 * self.w)), int(x1 * self.w)))
+
+
+def found_at(img, rows, cols, colour, tol, r=1):
+    """Per point: whether a pixel of ``colour`` lies within ``r`` pixels of it."""
+    mask = near(img, colour, tol)
+    out = np.zeros(len(rows), bool)
+    for i, (a, b) in enumerate(zip(rows, cols)):
+        out[i] = mask[max(a - r, 0):a + r + 1, max(b - r, 0):b + r + 1].any()
+    return out
+
+
+@pytest.fixture
+def saved(monkeypatch):
+    """The figures saved while the test runs (render closes them; their transforms stay valid)."""
+    figures = []
+    original = Figure.savefig
+
+    def savefig(self, *args, **kwargs):
+        if not figures or figures[-1] is not self:
+            figures.append(self)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+    return figures
+
+
+def _traj(x, y, yaw, v, method="hand"):
+    n = len(x)
+    return Trajectory(t=np.arange(n) * DT, x=np.asarray(x, float), y=np.asarray(y, float),
+                      yaw=np.asarray(yaw, float), v=np.asarray(v, float), steer=np.zeros(n), method=method)
+
+
+def _straight(x0, y0, xs, v):
+    """Along +x at y0 (yaw 0) through the rear-axle positions ``xs`` (forward or reverse)."""
+    n = len(xs)
+    return _traj(xs, np.full(n, y0), np.zeros(n), v)
+
+
+def _forward_then_reverse():
+    """From BASE_CASE's start (4, 8, 0): forward 6 m at 1 m/s to x = 10, then 2 m in reverse."""
+    xs = np.r_[4.0 + 0.1 * np.arange(61), 10.0 - 0.1 * np.arange(1, 21)]
+    v = np.r_[np.ones(60), 0.0, -np.ones(20)]
+    return _straight(4.0, 8.0, xs, v)
+
+
+def _draw(tmp_path, case, trajectory=None, name="one.png", dpi=100, inches=5.0, **kw):
+    fig, ax = plt.subplots(figsize=(inches, inches), dpi=dpi)
+    render.draw_case(ax, case, trajectory, **kw)
+    out = tmp_path / name
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    img = read_rgb(out)
+    return img, Mapping(fig, img.shape), ax
+
+
+# ---------------------------------------------------------------------------------------------
+# Fixtures.
 
 @pytest.fixture(scope="module")
 def lot(tmp_path_factory):
@@ -29,49 +151,259 @@ def lot(tmp_path_factory):
     return path, cases, traj
 
 
-def _assert_png(path, min_bytes=5_000):
-    data = path.read_bytes()
-    assert data[:8] == PNG_MAGIC, f"{path} is not a PNG"
-    assert len(data) > min_bytes
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    """BASE_CASE without its pedestrian: one static box at (7.5, 2.5), the spot at (10, 2.5)."""
+    return casekit.load_one(tmp_path_factory.mktemp("base"), casekit.case_dict(name="base", moving=[]))
 
 
-def test_render_cases_png(lot, tmp_path):
+def _assert_png(path):
+    assert path.read_bytes()[:8] == PNG_MAGIC, f"{path} is not a PNG"
+
+
+def _real(boxes, mask):
+    return np.asarray(boxes, float)[np.asarray(mask, bool)]
+
+
+def _shrunk_points(box, f=0.6):
+    """A box's centre and its corners pulled a fraction ``f`` of the way in from the centre."""
+    c = render._corners(box)
+    centre = np.asarray(box[:2], float)
+    return np.vstack([centre, centre + f * (c - centre)])
+
+
+def _edge_points(box, n_per_edge=25):
+    c = render._corners(box)
+    s = np.linspace(0.08, 0.92, n_per_edge)[:, None]
+    return np.vstack([c[i] + s * (c[(i + 1) % 4] - c[i]) for i in range(4)])
+
+
+# ---------------------------------------------------------------------------------------------
+# draw_case.
+
+def test_draw_case_pixels(tmp_path, base):
+    img, m, ax = _draw(tmp_path, base, _forward_then_reverse(), title=False)
+    s = m.scale(ax)
+    assert 15 < s < 30                                            # ~21 px per metre here
+
+    # The lot: floor inside, wall around it, each at its place.
+    r, c = m.px(ax, [15.0, 2.0, 18.0], [15.0, 12.0, 18.0])
+    assert np.all(near(img[r, c], render.C_FLOOR, 2))
+    r, c = m.px(ax, [-0.18, 20.18, 10.0, 10.0], [10.0, 10.0, -0.18, 20.18])
+    assert np.all(near(img[r, c], render.C_WALL, 2))
+
+    # The obstacle: filled with its colour at its place (centre and inner points).
+    obstacle = _real(base.obstacles, base.obstacle_mask)[0]
+    pts = _shrunk_points(obstacle)
+    r, c = m.px(ax, pts[:, 0], pts[:, 1])
+    assert np.all(near(img[r, c], render.C_OBST, 3)), img[r, c]
+
+    # The spot: a dashed outline of its colour along its edges, faintly filled inside.
+    spot = np.asarray(base.spot, float)
+    pts = _edge_points(spot)
+    r, c = m.px(ax, pts[:, 0], pts[:, 1])
+    dashed = found_at(img, r, c, render.C_SPOT, 12).mean()
+    assert 0.4 < dashed < 0.9, dashed                             # dashes (4 on, 2.5 off), not a solid line
+    inside = spot[:2] + np.array([[0.6, 1.2], [-0.6, -1.2], [0.6, -1.2], [-0.6, 1.2]])
+    r, c = m.px(ax, inside[:, 0], inside[:, 1])
+    assert np.all(near(img[r, c], over(render.C_SPOT, 0.10, render.C_FLOOR), 2)), img[r, c]
+    # its heading arrow (+y here) in the spot colour on the spot's axis
+    r, c = m.px(ax, [10.0, 10.0], [2.0, 3.0])
+    assert np.all(found_at(img, r, c, render.C_SPOT, 30))
+
+    # The start pose: a solid outline of the start colour (nothing else covers its edges here).
+    foot0 = render._footprints(base, 4.0, 8.0, 0.0)[0]
+    pts = _edge_points(foot0)
+    pts = pts[np.abs(pts[:, 1] - 8.0) > 0.3]                      # not where the path crosses it
+    r, c = m.px(ax, pts[:, 0], pts[:, 1])
+    assert found_at(img, r, c, render.C_START, 12).mean() > 0.95
+
+    # The path along y = 8: forward (blue) from 4 to 8 m, reverse (vermilion, drawn over it) 8..10 m.
+    r, c = m.px(ax, np.linspace(4.3, 7.7, 18), 8.0)
+    assert np.all(near(img[r, c], render.C_FORWARD, 3)), img[r, c]
+    r, c = m.px(ax, np.linspace(8.3, 9.7, 8), 8.0)
+    assert np.all(near(img[r, c], render.C_REVERSE, 3)), img[r, c]
+    # The end pose (x = 8, reverse): its footprint outlined in the reverse colour and tinted
+    # with it behind the line.
+    end = render._footprints(base, 8.0, 8.0, 0.0)[0]
+    pts = _edge_points(end)
+    pts = pts[np.abs(pts[:, 1] - 8.0) > 0.3]
+    r, c = m.px(ax, pts[:, 0], pts[:, 1])
+    assert found_at(img, r, c, render.C_REVERSE, 12).mean() > 0.95
+    r, c = m.px(ax, end[0] - 1.0, [8.5, 7.5])
+    assert np.all(near(img[r, c], over(render.C_REVERSE, 0.28, render.C_FLOOR), 3)), img[r, c]
+    # ... and the gear colours are nowhere else: every such pixel lies on the path's line (the
+    # end pose's arrow runs along it too, up to 8 + FOOT_OFF + 1.6 m) or the end pose's outline.
+    (er0, er1), (ec0, ec1) = m.px(ax, [end[0] - end[3] / 2, end[0] + end[3] / 2], [8.0 + end[4] / 2, 8.0 - end[4] / 2])
+    outline = np.zeros(img.shape[:2], bool)
+    outline[er0 - 2:er1 + 3, ec0 - 2:ec1 + 3] = True
+    outline[er0 + 3:er1 - 2, ec0 + 3:ec1 - 2] = False
+    for colour, (lo, hi), allowed in ((render.C_FORWARD, (3.8, 8.1), None),
+                                      (render.C_REVERSE, (7.9, 8.0 + FOOT_OFF + 1.7), outline)):
+        pure = near(img, colour, 3)
+        if allowed is not None:
+            pure &= ~allowed
+        rows, cols = np.nonzero(pure)
+        assert rows.size > (hi - lo - 0.5) * s                     # a line along the whole stretch
+        (r0, r1), (c0, c1) = m.px(ax, [lo, hi], [8.0 + 0.25, 8.0 - 0.25])
+        assert rows.min() >= r0 and rows.max() <= r1 and cols.min() >= c0 and cols.max() <= c1, colour
+
+
+def test_empty_lot_has_no_obstacle_pixels(tmp_path, base):
+    """The obstacle colour covers the obstacle's area in pixels; an empty lot has none of it."""
+    img, m, ax = _draw(tmp_path, base, title=False)
+    box = _real(base.obstacles, base.obstacle_mask)[0]
+    area = box[3] * box[4] * m.scale(ax) ** 2
+    count = near(img, render.C_OBST, 3).sum()
+    assert 0.8 * area < count < 1.02 * area, (count, area)       # less the 1 px edge ring
+
+    empty = base.replace(obstacle_mask=np.zeros_like(np.asarray(base.obstacle_mask)))
+    img, m, ax = _draw(tmp_path, empty, title=False, name="empty.png")
+    assert near(img, render.C_OBST, 3).sum() == 0
+    assert near(img, render.C_OBST_EDGE, 5)[m.region(ax)].sum() == 0
+    r, c = m.px(ax, box[0], box[1])
+    assert near(img[r, c], render.C_FLOOR, 2).all()               # bare floor where the box was
+    # the spot and the start are still drawn
+    r, c = m.px(ax, *_edge_points(np.asarray(base.spot, float)).T)
+    assert found_at(img, r, c, render.C_SPOT, 12).mean() > 0.4
+
+
+def test_moving_obstacle_box_and_path(tmp_path):
+    """A pedestrian at (12, 12) walking +x at 0.8 m/s: a filled box at its t = 0 place and a
+    dotted path of its centre to the right wall (x = 20, after 10 s) and back."""
+    case = casekit.load_one(tmp_path, casekit.case_dict(name="ped", obstacles=[], moving=[
+        {"x": 12.0, "y": 12.0, "yaw": 0.0, "length": 0.8, "width": 0.8, "vx": 0.8, "vy": 0.0}]))
+    img, m, ax = _draw(tmp_path, case, title=False, dpi=150)
+    r, c = m.px(ax, *_shrunk_points(np.array([12.0, 12.0, 0.0, 0.8, 0.8])).T)
+    assert np.all(near(img[r, c], render.C_MOVING, 3)), img[r, c]
+    r, c = m.px(ax, np.linspace(13.0, 19.5, 60), 12.0)
+    dotted = found_at(img, r, c, render.C_MOVING, 40).mean()
+    assert 0.2 < dotted < 0.95, dotted                            # dots, not a solid line
+    rows, cols = np.nonzero(near(img, render.C_MOVING, 40))
+    (r0, r1), (c0, c1) = m.px(ax, [11.3, 20.2], [12.6, 11.4])
+    assert rows.min() >= r0 and rows.max() <= r1 and cols.min() >= c0 and cols.max() <= c1
+    # it turned back at the wall: nothing of it beyond x = 20, and at 19.8 m the path is there
+    r, c = m.px(ax, np.linspace(19.5, 19.95, 6), 12.0)
+    assert found_at(img, r, c, render.C_MOVING, 40, r=2).any()
+
+
+def test_collision_is_marked(tmp_path, base):
+    """Driving into the static box: a red footprint where the first collision happens and the
+    title in the failure colour (``check_trajectory``'s verdict)."""
+    # Straight down (yaw -pi/2) from above the box at x = 7.5: the nose runs into its top.
+    start = {"x": 7.5, "y": 9.0, "yaw": -math.pi / 2}
+    case = base.replace(start=np.asarray([start["x"], start["y"], start["yaw"]], np.float32))
+    n = 41
+    y = 9.0 - 0.1 * np.arange(n)
+    tr = _traj(np.full(n, 7.5), y, np.full(n, -math.pi / 2), np.ones(n))
+    check = jaxpark.check_trajectory(case, tr)
+    assert not check.collision_free
+    fig, ax = plt.subplots(figsize=(5, 5), dpi=100)
+    render.draw_case(ax, case, tr, check=check)
+    fig.savefig(tmp_path / "hit.png", dpi=100)
+    plt.close(fig)
+    img = read_rgb(tmp_path / "hit.png")
+    m = Mapping(fig, img.shape)
+    # The nose (front bumper, wheelbase + front overhang ahead of the rear axle) reaches the box's
+    # top (y = 2.5 + 1.8 = 4.3) when the rear axle is at y = 4.3 + 3.02.
+    hit_y = 2.5 + 1.8 + 3.02
+    foot = render._footprints(case, 7.5, hit_y, -math.pi / 2)[0]
+    pts = _edge_points(foot)
+    pts = pts[np.abs(pts[:, 0] - 7.5) > 0.3]                      # the long sides, off the path line
+    r, c = m.px(ax, pts[:, 0], pts[:, 1])
+    assert found_at(img, r, c, render.C_FAIL, 12).mean() > 0.8
+    assert ax.get_title().splitlines()[1].startswith("strict ✗") and "collision" in ax.get_title()
+    assert to_rgb(ax.title.get_color()) == to_rgb(render.C_FAIL)
+
+
+# ---------------------------------------------------------------------------------------------
+# render_cases and the CLI.
+
+def _panels(fig):
+    return [ax for ax in fig.axes if ax.axison]
+
+
+def test_render_cases_png(lot, tmp_path, saved):
     _, cases, traj = lot
     out = tmp_path / "grid.png"
     assert render.render_cases(cases, [traj, None], out) == str(out)
-    _assert_png(out, 20_000)
-    from PIL import Image
-    with Image.open(out) as im:
-        assert im.width > im.height > 200  # two panels side by side
+    _assert_png(out)
+    img = read_rgb(out)
+    assert img.shape[1] > img.shape[0] > 200                      # two panels side by side
+    (fig,) = saved
+    m = Mapping(fig, img.shape)
+    panels = _panels(fig)
+    assert len(panels) == 2
+    assert panels[0].get_position().x1 < panels[1].get_position().x0   # case 0 on the left
+    for case, ax in zip(cases, panels):
+        # every static obstacle of the lot is filled at its place, in its own panel
+        obstacles = _real(case.obstacles, case.obstacle_mask)
+        assert len(obstacles) >= 2
+        r, c = m.px(ax, obstacles[:, 0], obstacles[:, 1])
+        assert np.all(near(img[r, c], render.C_OBST, 3)), (case.name, img[r, c])
+        r, c = m.px(ax, *_edge_points(np.asarray(case.spot, float)).T)
+        assert found_at(img, r, c, render.C_SPOT, 12).mean() > 0.4, case.name
+        # the obstacle colour inside the lot covers about the obstacles' area
+        area = (obstacles[:, 3] * obstacles[:, 4]).sum() * m.scale(ax) ** 2
+        count = near(img[m.region(ax)], render.C_OBST, 3).sum()
+        assert 0.7 * area < count < 1.05 * area, (case.name, count, area)
+    # The constant policy reverses (throttle -0.4) all the way: the path is vermilion, in the
+    # left panel only; the right panel (no trajectory) has no gear colour at all.
+    assert np.all(traj.v[1:] < 0)
+    r, c = m.px(panels[0], traj.x[2:-1], traj.y[2:-1])
+    assert found_at(img, r, c, render.C_REVERSE, 6).mean() > 0.9
+    for colour in (render.C_FORWARD, render.C_REVERSE):
+        assert near(img[m.region(panels[1])], colour, 6).sum() == 0
+    assert near(img[m.region(panels[0])], render.C_FORWARD, 6).sum() == 0
+    # titles: judged by check_trajectory on the left, the lot's name and scenario on the right
+    check = jaxpark.check_trajectory(cases[0], traj)
+    assert to_rgb(panels[0].title.get_color()) == to_rgb(render.C_OK if check.strict else render.C_FAIL)
+    assert panels[0].get_title().startswith(f"{cases[0].name} · constant")
+    assert panels[1].get_title() == f"{cases[1].name} (perpendicular)"
 
 
-def test_cli_png_with_trajectory_csv(lot, tmp_path, capsys):
+def test_render_cases_rejects_mismatched_lists(lot, tmp_path):
+    _, cases, traj = lot
+    with pytest.raises(ValueError, match="2 cases but 1 trajectories"):
+        render.render_cases(cases, [traj], tmp_path / "x.png")
+    with pytest.raises(ValueError, match="at least one case"):
+        render.render_cases([], None, tmp_path / "x.png")
+
+
+def test_cli_png_with_trajectory_csv(lot, tmp_path, capsys, saved):
     path, cases, traj = lot
     csv = tmp_path / "traj.csv"
     traj.save_csv(csv)
     out = tmp_path / "one.png"
     assert render.main(["--cases", str(path), "--case", cases[0].name, "--trajectory", str(csv), "--out", str(out)]) == 0
     _assert_png(out)
-    assert cases[0].name in capsys.readouterr().out  # per-case line with strict/loose
+    img = read_rgb(out)
+    (fig,) = saved
+    (ax,) = _panels(fig)
+    m = Mapping(fig, img.shape)
+    r, c = m.px(ax, traj.x[2:-1], traj.y[2:-1])                   # the CSV's path, drawn where it goes
+    assert found_at(img, r, c, render.C_REVERSE, 6).mean() > 0.9
+    check = jaxpark.check_trajectory(cases[0], traj)
+    line = next(l for l in capsys.readouterr().out.splitlines() if cases[0].name in l)
+    assert f"strict={int(check.strict)} loose={int(check.loose)} collision={int(not check.collision_free)}" in line
 
 
-def test_cli_lots_only(lot, tmp_path):
-    path, _, _ = lot
+def test_cli_lots_only(lot, tmp_path, saved):
+    path, cases, _ = lot
     out = tmp_path / "lots.png"
     assert render.main(["--cases", str(path), "--out", str(out)]) == 0
     _assert_png(out)
-
-
-def test_animate_gif(lot, tmp_path):
-    _, cases, traj = lot
-    out = tmp_path / "episode.gif"
-    render.animate(cases[0], traj, out, max_frames=8, dpi=50)
-    data = out.read_bytes()
-    assert data[:6] in (b"GIF89a", b"GIF87a")
-    assert len(data) > 2_000
-    from PIL import Image
-    with Image.open(out) as im:
-        assert im.n_frames > 1
+    img = read_rgb(out)
+    (fig,) = saved
+    m = Mapping(fig, img.shape)
+    panels = _panels(fig)
+    assert [ax.get_title() for ax in panels] == [f"{c.name} (perpendicular)" for c in cases]
+    for case, ax in zip(cases, panels):
+        obstacles = _real(case.obstacles, case.obstacle_mask)
+        r, c = m.px(ax, obstacles[:, 0], obstacles[:, 1])
+        assert np.all(near(img[r, c], render.C_OBST, 3))
+    # no trajectory: no gear colour anywhere (not even in the legend)
+    assert near(img, render.C_FORWARD, 6).sum() == 0 and near(img, render.C_REVERSE, 6).sum() == 0
 
 
 def test_unknown_case_lists_available(lot, tmp_path, capsys):
@@ -80,6 +412,7 @@ def test_unknown_case_lists_available(lot, tmp_path, capsys):
     assert rc == 2
     err = capsys.readouterr().err
     assert "nope-999" in err and cases[0].name in err and cases[1].name in err
+    assert not (tmp_path / "x.png").exists()
 
 
 def test_bad_arguments(lot, tmp_path):
@@ -87,29 +420,16 @@ def test_bad_arguments(lot, tmp_path):
     with pytest.raises(SystemExit) as e:
         render.main(["--cases", str(path), "--out", str(tmp_path / "x.bmp")])
     assert e.value.code == 2
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit) as e:
         render.main(["--cases", str(path), "--method", "sac", "--out", str(tmp_path / "x.png")])  # needs --policy
+    assert e.value.code == 2
     with pytest.raises(SystemExit) as e:
         render.main(["--help"])
     assert e.value.code == 0
+    assert not (tmp_path / "x.png").exists()
 
 
-def test_learning_curves(tmp_path):
-    run = tmp_path / "run_a"
-    run.mkdir()
-    rows = [{"step": 1000 * (i + 1), "wall_s": 30.0 * (i + 1), "strict_success": min(1.0, 0.1 * i),
-             "loose_success": min(1.0, 0.15 * i), "collision_rate": 0.2, "return": -5.0 + i, "mean_steps": 300.0,
-             "alpha": 0.2 * math.exp(-i), "losses": {"critic_loss": 1.0 / (i + 1)}} for i in range(6)]
-    rows.append({"step": 7000, "wall_s": 210.0, "strict_success": 0.5, "alpha": float("nan")})  # DQN logs NaN alpha
-    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-    out = tmp_path / "curves.png"
-    assert render.main(["--metrics", str(run / "metrics.jsonl"), "--out", str(out)]) == 0
-    _assert_png(out, 20_000)
-    records = render.read_metrics(run / "metrics.jsonl")
-    assert records[0]["losses/critic_loss"] == 1.0
-
-
-def test_cli_trajectory_directory(lot, tmp_path):
+def test_cli_trajectory_directory(lot, tmp_path, saved):
     """``--trajectory DIR`` reads ``python -m jaxpark.plan``'s output: DIR/NAME.csv + summary.json."""
     path, cases, traj = lot
     plans = tmp_path / "plans"
@@ -121,3 +441,244 @@ def test_cli_trajectory_directory(lot, tmp_path):
     with pytest.warns(UserWarning, match=cases[1].name):
         assert render.main(["--cases", str(path), "--trajectory", str(plans), "--out", str(out)]) == 0
     _assert_png(out)
+    img = read_rgb(out)
+    (fig,) = saved
+    m = Mapping(fig, img.shape)
+    left, right = _panels(fig)
+    # the summary's method and plan time reach the title of the case that has a file
+    assert left.get_title().startswith(f"{cases[0].name} · constant") and "plan 10 ms" in left.get_title()
+    assert right.get_title() == f"{cases[1].name} (perpendicular)"
+    r, c = m.px(left, traj.x[2:-1], traj.y[2:-1])
+    assert found_at(img, r, c, render.C_REVERSE, 6).mean() > 0.9
+    assert near(img[m.region(right)], render.C_REVERSE, 6).sum() == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# animate.
+
+def _car_centroids(path, n_frames, colour, under):
+    """Per GIF frame: the centroid (row, col) of the pixels of the car's colour (``colour`` at
+    alpha 0.55 over one of the ``under`` colours)."""
+    out = []
+    for k in range(n_frames):
+        img = read_rgb(path, k)
+        mask = np.zeros(img.shape[:2], bool)
+        for u in under:
+            mask |= near(img, over(colour, 0.55, u), 10)
+        rows, cols = np.nonzero(mask)
+        assert rows.size > 50, (k, rows.size)
+        out.append((rows.mean(), cols.mean(), rows.size))
+    return np.asarray(out)
+
+
+@pytest.mark.parametrize("gear", ["forward", "reverse"])
+def test_animate_gif_car_moves(tmp_path, base, saved, gear):
+    """41 samples at 2 m/s along y = 8, at most 8 frames: every 6th sample and the last; the car's
+    footprint, in its gear's colour, is where the trajectory puts it in each frame."""
+    n = 41
+    if gear == "forward":
+        xs, v, colour = 4.0 + 0.2 * np.arange(n), np.full(n, 2.0), render.C_FORWARD
+        case = base
+    else:
+        xs, v, colour = 14.0 - 0.2 * np.arange(n), np.full(n, -2.0), render.C_REVERSE
+        case = base.replace(start=np.asarray([14.0, 8.0, 0.0], np.float32))
+    tr = _straight(xs[0], 8.0, xs, v)
+    assert jaxpark.check_trajectory(case, tr).drivable
+    out = tmp_path / "episode.gif"
+    assert render.animate(case, tr, out, max_frames=8, dpi=60) == str(out)
+    frames = [0, 6, 12, 18, 24, 30, 36, 40]
+    with Image.open(out) as im:
+        assert im.format == "GIF" and im.n_frames == len(frames)
+        assert im.info["duration"] == pytest.approx(1000 * 6 * DT, abs=1)   # about real time
+        size = im.size
+    fig = saved[0]
+    (ax,) = fig.axes
+    m = Mapping(fig, (size[1], size[0]))
+    start_fill = over(render.C_START, 0.18, render.C_FLOOR)
+    cen = _car_centroids(out, len(frames), colour, [render.C_FLOOR, start_fill])
+    # The car's centroid is the footprint's centre at each frame's sample ...
+    r, c = m.px(ax, xs[frames] + FOOT_OFF, 8.0)
+    np.testing.assert_allclose(cen[:, 1], c, atol=1.5)
+    np.testing.assert_allclose(cen[:, 0], r, atol=1.5)
+    # ... so it moves in the direction of travel, 1.2 m (6 samples) between frames.
+    step = np.diff(cen[:, 1])
+    s = m.scale(ax)
+    sign = 1 if gear == "forward" else -1
+    np.testing.assert_allclose(sign * step[:-1], 1.2 * s, atol=2.0)
+    assert sign * step[-1] == pytest.approx(0.8 * s, abs=2.0)     # the last frame: 4 samples on
+    # the car's pixels cover about its footprint (3.57 m x 1.63 m, less the path line across it)
+    assert np.all(cen[:, 2] < 3.57 * 1.63 * s * s) and np.all(cen[:, 2] > 0.6 * 3.57 * 1.63 * s * s)
+    # the other gear's colour is never the car's
+    other = render.C_REVERSE if gear == "forward" else render.C_FORWARD
+    assert near(read_rgb(out, 3), over(other, 0.55, render.C_FLOOR), 10).sum() == 0
+
+
+def test_animate_lot_rollout(lot, tmp_path, saved):
+    """The sampled rollout (reverse with the wheel turned): frames and the car follow it."""
+    _, cases, traj = lot
+    out = tmp_path / "episode.gif"
+    render.animate(cases[0], traj, out, max_frames=8, dpi=60)
+    n = len(traj)
+    stride = math.ceil(n / 8)
+    frames = list(range(0, n, stride)) + ([n - 1] if (n - 1) % stride else [])
+    with Image.open(out) as im:
+        assert im.n_frames == len(frames) <= 8
+        size = im.size
+    fig = saved[0]
+    (ax,) = fig.axes
+    m = Mapping(fig, (size[1], size[0]))
+    feet = render._footprints(cases[0], traj.x[frames], traj.y[frames], traj.yaw[frames])
+    r, c = m.px(ax, feet[:, 0], feet[:, 1])
+    # the car's pixels (reverse colour over the floor or the start's tint) centre on its footprint
+    cen = _car_centroids(out, len(frames), render.C_REVERSE,
+                         [render.C_FLOOR, over(render.C_START, 0.18, render.C_FLOOR), over(render.C_SPOT, 0.10, render.C_FLOOR)])
+    np.testing.assert_allclose(cen[:, 1], c, atol=3.0)
+    np.testing.assert_allclose(cen[:, 0], r, atol=3.0)
+
+
+def test_animate_without_trajectory_moves_the_pedestrians(tmp_path, saved):
+    """No trajectory: only the moving boxes move, ``vx`` metres a second, for ``duration_s``."""
+    case = casekit.load_one(tmp_path, casekit.case_dict(name="ped", moving=[
+        {"x": 12.0, "y": 12.0, "yaw": 0.0, "length": 0.8, "width": 0.8, "vx": 0.8, "vy": 0.0}]))
+    out = tmp_path / "peds.gif"
+    render.animate(case, None, out, duration_s=2.0, max_frames=5, dpi=60)
+    with Image.open(out) as im:
+        assert im.n_frames == 5                                   # samples 0, 5, 10, 15, 20
+        size = im.size
+    fig = saved[0]
+    (ax,) = fig.axes
+    m = Mapping(fig, (size[1], size[0]))
+    imgs = [read_rgb(out, k) for k in range(5)]
+    masks = [near(img, render.C_MOVING, 12) for img in imgs]
+    static = np.logical_and.reduce(masks)                         # the dotted path, in every frame
+    cols = np.array([np.nonzero(mk & ~static)[1].mean() for mk in masks])
+    _, want = m.px(ax, 12.0 + 0.8 * 0.5 * np.arange(5), 12.0)
+    np.testing.assert_allclose(cols, want, atol=1.5)
+    # and no car is drawn
+    for img in imgs:
+        assert near(img, over(render.C_FORWARD, 0.55, render.C_FLOOR), 10).sum() == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Learning curves.
+
+def _write_metrics(path, rows):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("".join((r if isinstance(r, str) else json.dumps(r)) + "\n" for r in rows))
+    return path
+
+
+def _line_rows(img, m, ax, colour, xs, tol=40):
+    """Per pixel column ``xs`` (in data x): the mean row of the ``colour`` pixels in ``ax``."""
+    rs, cs = m.region(ax)
+    mask = near(img, colour, tol)
+    _, cols = m.px(ax, xs, np.zeros_like(xs))
+    out = []
+    for c in cols:
+        rows = np.nonzero(mask[rs, c])[0]
+        out.append(rows.mean() + rs.start if rows.size else np.nan)
+    return np.asarray(out)
+
+
+def test_learning_curves(tmp_path, saved):
+    """One run: strict success rising, return falling then rising, alpha decaying (log axis),
+    against env steps (top row) and wall time (bottom row): the line is at the metric's height."""
+    steps = 1000.0 * np.arange(1, 9)
+    wall = 30.0 * np.arange(1, 9)
+    strict = np.linspace(0.05, 0.85, 8)
+    ret = np.array([-5.0, -7.0, -9.0, -8.0, -6.0, -4.0, -2.0, -1.0])
+    alpha = 0.2 * np.exp(-0.5 * np.arange(8))
+    rows = [{"step": float(s), "wall_s": float(w), "strict_success": float(k), "return": float(g),
+             "alpha": float(a), "losses": {"critic_loss": 1.0 / (i + 1)}}
+            for i, (s, w, k, g, a) in enumerate(zip(steps, wall, strict, ret, alpha))]
+    rows.append({"step": 9000.0, "wall_s": 270.0, "alpha": float("nan")})  # DQN logs NaN alpha: left out
+    run = _write_metrics(tmp_path / "run_a" / "metrics.jsonl", rows)
+    out = tmp_path / "curves.png"
+    assert render.main(["--metrics", str(run), "--out", str(out)]) == 0
+    _assert_png(out)
+    img = read_rgb(out)
+    (fig,) = saved
+    m = Mapping(fig, img.shape)
+    axes = np.array(fig.axes).reshape(2, 3)
+    colour = plt.rcParams["axes.prop_cycle"].by_key()["color"][0]   # the first run's colour
+    for row, xdata in ((0, steps), (1, wall / 60.0)):
+        for col, ydata in ((0, strict), (1, ret), (2, alpha)):
+            ax = axes[row, col]
+            # a marker of the line at every logged point: the height is the metric's
+            r, c = m.px(ax, xdata, ydata)
+            assert np.all(found_at(img, r, c, colour, 40)), (row, col)
+            if col == 0:
+                continue                                          # the legend sits inside this panel
+            # between the points the line's height is the interpolation of its ends (in display
+            # space: alpha's axis is logarithmic), and there is nothing else of its colour
+            mids = 0.5 * (xdata[:-1] + xdata[1:])
+            got = _line_rows(img, m, ax, colour, mids)
+            np.testing.assert_allclose(got, 0.5 * (r[:-1] + r[1:]), atol=2.5, err_msg=f"panel {row, col}")
+        # rising strict success: its colour is higher (smaller row) on the right than on the left
+        r, _ = m.px(axes[row, 0], xdata[[0, -1]], strict[[0, -1]])
+        assert r[1] < r[0] - 100
+        # decaying alpha on a log axis: equal ratios give equal steps down
+        r, _ = m.px(axes[row, 2], xdata, alpha)
+        np.testing.assert_allclose(np.diff(r), np.diff(r)[0], atol=1.01)
+        assert np.diff(r)[0] > 5
+    assert axes[0, 2].get_yscale() == "log"
+    assert axes[0, 0].get_ylim() == pytest.approx((-0.03, 1.03))
+
+
+def test_learning_curves_two_runs_and_missing_metric(tmp_path, saved):
+    """Two runs get two colours; a metric a run does not log is left out ("not logged" panel)."""
+    a = _write_metrics(tmp_path / "a" / "metrics.jsonl",
+                       [{"env_steps": 1000 * i, "elapsed_s": 10.0 * i, "eval": {"strict_success": 0.1 * i}}
+                        for i in range(1, 6)])
+    b = _write_metrics(tmp_path / "b" / "metrics.jsonl",
+                       [{"env_steps": 1000 * i, "elapsed_s": 10.0 * i, "eval": {"strict_success": 0.9 - 0.1 * i}}
+                        for i in range(1, 6)])
+    out = render.plot_learning_curves([a, b], tmp_path / "two.png", labels=["rising", "falling"])
+    img = read_rgb(out)
+    (fig,) = saved
+    m = Mapping(fig, img.shape)
+    axes = np.array(fig.axes).reshape(2, 3)
+    c0, c1 = plt.rcParams["axes.prop_cycle"].by_key()["color"][:2]
+    x = 1000.0 * np.arange(1, 6)
+    for colour, y in ((c0, 0.1 * np.arange(1, 6)), (c1, 0.9 - 0.1 * np.arange(1, 6))):
+        r, c = m.px(axes[0, 0], x, y)
+        assert np.all(found_at(img, r, c, colour, 40))
+    r_up, _ = m.px(axes[0, 0], x[[0, -1]], [0.1, 0.5])
+    r_down, _ = m.px(axes[0, 0], x[[0, -1]], [0.8, 0.4])
+    assert r_up[1] < r_up[0] and r_down[1] > r_down[0]
+    assert [t.get_text() for t in axes[0, 0].get_legend().get_texts()] == ["rising strict", "falling strict"]
+    # no return and no alpha logged: those panels hold no line of either colour
+    for ax in (axes[0, 1], axes[0, 2], axes[1, 1], axes[1, 2]):
+        assert not ax.get_lines()
+        assert [t.get_text() for t in ax.texts] == ["not logged"]
+        for colour in (c0, c1):
+            assert near(img[m.region(ax)], colour, 40).sum() == 0
+
+
+def test_learning_curves_warn_when_nothing_is_known(tmp_path):
+    p = _write_metrics(tmp_path / "r" / "metrics.jsonl", [{"step": 1, "foo": 2.0}])
+    with pytest.warns(UserWarning, match="no known metric"):
+        render.plot_learning_curves(p, tmp_path / "none.png")
+    with pytest.raises(ValueError, match="at least one"):
+        render.plot_learning_curves([], tmp_path / "none.png")
+
+
+def test_read_metrics(tmp_path):
+    p = _write_metrics(tmp_path / "metrics.jsonl", [
+        {"step": 1000, "strict_success": 0.25, "losses": {"critic_loss": 1.5, "actor": {"loss": -2.0}},
+         "name": "run", "done": True, "alpha": float("nan")},
+        "",
+        "{not json",
+        [1, 2, 3],
+        {"step": 2000, "strict_success": 0.5},
+    ])
+    with pytest.warns(UserWarning, match=r"metrics.jsonl:3: skipping a line that is not JSON"):
+        records = render.read_metrics(p)
+    assert len(records) == 2                                      # blank, broken and non-object lines skipped
+    first = records[0]
+    # nested objects flattened to a/b keys; strings and booleans dropped; NaN kept (plotting skips it)
+    assert set(first) == {"step", "strict_success", "losses/critic_loss", "losses/actor/loss", "alpha"}
+    assert first["losses/actor/loss"] == -2.0 and first["step"] == 1000.0 and math.isnan(first["alpha"])
+    assert records[1] == {"step": 2000.0, "strict_success": 0.5}
+    with pytest.raises(FileNotFoundError, match="nope.jsonl"):
+        render.read_metrics(tmp_path / "nope.jsonl")

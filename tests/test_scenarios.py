@@ -30,9 +30,12 @@ def test_every_sampled_lot_is_valid(sampled_lots, name):
     # the spot is the paper's 4 x 2 rectangle and the car fits it
     np.testing.assert_allclose(cases.spot[:, 3:], np.broadcast_to([4.0, 2.0], cases.spot[:, 3:].shape))
     assert np.all(np.isfinite(cases.start)) and np.all(np.isfinite(cases.obstacles))
-    # lots are not empty: the neighbours are there most of the time
+    # lots are not empty: the neighbours are there most of the time, and their number varies
     n_obstacles = cases.obstacle_mask.sum(axis=1)
-    assert n_obstacles.mean() > 3 and np.all(n_obstacles >= 0)
+    assert n_obstacles.mean() > 3 and len(np.unique(n_obstacles)) >= 5
+    # masked-out slots are not counted: every real box lies inside the lot
+    corners = ref.box_corners(cases.obstacles.astype(np.float64))[cases.obstacle_mask]
+    assert corners.min() >= -1e-4 and corners.max() <= 20.0 + 1e-4
     # spots on every side of the lot (random rotation / mirroring)
     assert len(np.unique(np.round(np.mod(cases.spot[:, 2], 2 * np.pi) / (np.pi / 2)) % 4)) == 4
 
@@ -51,6 +54,39 @@ def test_spot_and_start_independent_check_on_a_sample(sampled_lots):
                 assert ref.overlap_depth(rc.spot[None], rc.obstacles).max() <= 1e-5, (name, i)
             if len(rc.moving):
                 assert ref.overlap_depth(foot[None], rc.moving[:, :5]).max() <= 1e-5, (name, i)
+
+
+def test_perpendicular_neighbours_in_adjacent_bays(sampled_lots):
+    """DESIGN §3 (and the scenarios docstring): neighbour cars in the bays next to the spot,
+    parallel to it, with a 2.2-2.8 m gap between their facing sides around the 2 m spot."""
+    cases, _, _, _ = sampled_lots("perpendicular")
+    spot = cases.spot.astype(np.float64)
+    boxes = cases.obstacles.astype(np.float64)
+    c, s = np.cos(spot[:, 2])[:, None, None], np.sin(spot[:, 2])[:, None, None]
+    corners = ref.box_corners(boxes)                              # [N, B, 4, 2]
+    rx, ry = corners[..., 0] - spot[:, None, None, 0], corners[..., 1] - spot[:, None, None, 1]
+    u, w = rx * c + ry * s, -rx * s + ry * c                      # along / across the spot
+    cu, cw = u.mean(-1), w.mean(-1)
+    turn = np.abs(np.angle(np.exp(2j * (boxes[..., 2] - spot[:, None, 2])))) / 2   # mod pi
+    row = cases.obstacle_mask & (np.abs(cu) < 1.5)                # the spot's own row of bays
+    assert np.all(turn[row] <= np.radians(2.0) + 1e-4)            # parked parallel to the spot
+    left = np.where(row & (cw > 0), w.min(-1), np.inf).min(-1)    # facing side of the nearest
+    right = np.where(row & (cw < 0), -w.max(-1), np.inf).min(-1)
+    assert np.all(np.minimum(left, right) >= 1.0 - 1e-4)          # none reaches into the spot
+    # The adjacent bay's car faces the spot within 1.5 m; the next bay's is a whole bay further
+    # (2.5 m or more), so "adjacent" is unambiguous.
+    near_l, near_r = left < 2.0, right < 2.0
+    assert not np.any((left >= 1.6) & (left < 3.4)) and not np.any((right >= 1.6) & (right < 3.4))
+    assert (near_l | near_r).mean() > 0.9                         # a neighbour next to nearly every spot
+    both = near_l & near_r
+    assert both.mean() > 0.6
+    gap = (left + right)[both]
+    # 2.2-2.8 m between the facing sides of straight-parked neighbours; each may be turned by
+    # up to 2 degrees, which brings a corner in by half its length times sin(2 deg).
+    length = np.where(row, boxes[..., 3], 0.0).max(-1)[both]
+    slack = length * math.sin(math.radians(2.0)) + 1e-4
+    assert np.all(gap >= 2.2 - slack) and np.all(gap <= 2.8 + 1e-4), (gap.min(), gap.max())
+    assert gap.min() < 2.3 and gap.max() > 2.7                    # the whole range is drawn
 
 
 def _curb_gaps(cases):
@@ -118,7 +154,7 @@ def test_moving_obstacles_only_in_mixed(sampled_lots):
     assert speed.min() >= 0.4 - 1e-5 and speed.max() <= 1.2 + 1e-5
     assert speed.min() < 0.5 and speed.max() > 1.1
     size = cases.moving[..., 3:5][mm]
-    assert size.max() <= 1.0                                # pedestrian-sized
+    assert size.min() >= 0.3 and size.max() <= 1.0          # pedestrian-sized
 
 
 def test_mixed_has_pillars_and_varied_starts(sampled_lots):

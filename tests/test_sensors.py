@@ -128,9 +128,21 @@ def test_lidar_noise_statistics(lidar_many, scenes):
     assert abs(diff.mean()) < 0.003
     assert diff.std() == pytest.approx(0.05, rel=0.05)
     assert np.all(noisy >= 0) and np.all(noisy <= RANGE)
-    # different keys give different noise, the same key the same
+    # the same key gives the same noise; another key independent noise of the same law
     again = _call(lidar_many, poses, boxes, masks, 0.05, keys)
-    np.testing.assert_array_equal(noisy, again)        # the same key gives the same noise
+    np.testing.assert_array_equal(noisy, again)
+    other_keys = jax.random.split(jax.random.key(6), len(poses))
+    other = _call(lidar_many, poses, boxes, masks, 0.05, other_keys)
+    np.testing.assert_array_equal(other[miss], RANGE)
+    diff2 = (other - clean)[mid]
+    assert np.mean(diff2 != diff) > 0.99
+    assert diff2.std() == pytest.approx(0.05, rel=0.05)
+    assert abs(np.corrcoef(diff, diff2)[0, 1]) < 0.05
+    # and the noise of neighbouring rays of one scan is independent too
+    per_scan = np.where(mid, noisy - clean, np.nan)
+    a, b = per_scan[:, :-1].ravel(), per_scan[:, 1:].ravel()
+    both = np.isfinite(a) & np.isfinite(b)
+    assert abs(np.corrcoef(a[both], b[both])[0, 1]) < 0.05
 
 
 def test_occupancy_grid_matches_reference(grid_many, scenes):
@@ -150,25 +162,34 @@ def test_occupancy_grid_matches_reference(grid_many, scenes):
 
 
 def test_occupancy_grid_orientation():
-    """An obstacle straight ahead shows in the forward rows, centre columns; one on the left in the
-    left columns."""
+    """Cell ``(i, j)`` is ``i`` forward, ``j`` left, centres at ``(k - 7.5)`` m: a 1.5 m box 5 m
+    straight ahead fills exactly rows 12-13 of the centre columns 7-8; one 4 m to the left exactly
+    columns 11-12 of the centre rows. (1.5 m boxes keep every cell centre clear of their edges.)"""
     lot = jnp.array([40.0, 40.0])
-    ahead = jnp.array([[20.0 + 5.0 * math.cos(0.7), 20.0 + 5.0 * math.sin(0.7), 0.7, 1.0, 1.0]], jnp.float32)
     one = jnp.ones((1,), bool)
-    grid = np.asarray(_grid1(jnp.float32(20.0), jnp.float32(20.0), jnp.float32(0.7), ahead, one, lot, 16, 1.0))
-    rows, cols = np.nonzero(grid)
-    assert rows.size >= 1
-    assert np.all(rows >= 8 + 4 - 1) and np.all(rows <= 8 + 5)     # ~5 cells forward of the centre
-    assert np.all((cols == 7) | (cols == 8))
-    left = jnp.array([[20.0 - 4.0 * math.sin(0.7), 20.0 + 4.0 * math.cos(0.7), 0.7, 1.0, 1.0]], jnp.float32)
-    grid = np.asarray(_grid1(jnp.float32(20.0), jnp.float32(20.0), jnp.float32(0.7), left, one, lot, 16, 1.0))
-    rows, cols = np.nonzero(grid)
-    assert rows.size >= 1 and np.all(cols >= 10) and np.all((rows == 7) | (rows == 8))
-    # outside the lot counts as occupied: near the lower-left corner, facing +x, the rear-right is out
-    grid = np.asarray(_grid1(jnp.float32(3.0), jnp.float32(3.0), jnp.float32(0.0), ahead, ~one,
-                                             jnp.array([20.0, 20.0]), 16, 1.0))
-    assert grid[0, 0] == 1.0 and grid[15, 15] == 0.0
-    assert np.all(grid[:4, :] == 1.0) and np.all(grid[:, :4] == 1.0)
+    yaw = 0.7
+
+    def grid_with(fwd, left):
+        x = 20.0 + fwd * math.cos(yaw) - left * math.sin(yaw)
+        y = 20.0 + fwd * math.sin(yaw) + left * math.cos(yaw)
+        box = jnp.array([[x, y, yaw, 1.5, 1.5]], jnp.float32)
+        return np.asarray(_grid1(jnp.float32(20.0), jnp.float32(20.0), jnp.float32(yaw), box, one, lot, 16, 1.0))
+
+    want = np.zeros((16, 16))
+    want[12:14, 7:9] = 1.0
+    np.testing.assert_array_equal(grid_with(5.0, 0.0), want)
+    want = np.zeros((16, 16))
+    want[7:9, 11:13] = 1.0
+    np.testing.assert_array_equal(grid_with(0.0, 4.0), want)
+    want = np.zeros((16, 16))
+    want[7:9, 3:5] = 1.0                                           # 4 m to the right
+    np.testing.assert_array_equal(grid_with(0.0, -4.0), want)
+    # Outside the lot counts as occupied: at (3, 3) facing +x in a 20 m lot, cell centres at
+    # 3 + k - 7.5 m are outside exactly for k <= 4 (behind, i) and k <= 4 (to the right, j).
+    grid = np.asarray(_grid1(jnp.float32(3.0), jnp.float32(3.0), jnp.float32(0.0), jnp.zeros((1, 5)), ~one,
+                             jnp.array([20.0, 20.0]), 16, 1.0))
+    i, j = np.meshgrid(np.arange(16), np.arange(16), indexing="ij")
+    np.testing.assert_array_equal(grid, ((i <= 4) | (j <= 4)).astype(np.float32))
 
 
 # ----------------------------------------------------------------------------------------------

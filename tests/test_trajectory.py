@@ -12,7 +12,7 @@ import casekit
 import jaxpark
 import reference as ref
 from jaxpark.cases import pad_case
-from jaxpark.rollout import make_rollout, rollout
+from jaxpark.decisions import make_rollout, rollout
 from jaxpark.trajectory import Trajectory, check_trajectory
 
 DT = 0.1
@@ -106,15 +106,30 @@ def test_check_accepts_simulator_rollouts(perp_env, runner, base_case):
 
 def test_check_accepts_rollouts_on_sampled_lots(perp_env, runner, sampled_lots):
     """Rollouts on random lots (some end in a collision, the env's own verdict): check_trajectory
-    must call them drivable, and its collision verdict must not contradict the simulator's."""
+    must call them drivable, and its collision verdict must agree with the simulator's; where the
+    simulator stopped on a collision, the check finds it in the last sample interval."""
     batch = sampled_lots("perpendicular")[0]
+    collided = []
     for i in range(3):
         c = pad_case(jax.tree_util.tree_map(lambda a: jnp.asarray(a[i]), batch), 32, 8).replace(name=f"perp-{i}")
         tr = rollout(perp_env.params, None, c, runner=runner)
         chk = check_trajectory(c, tr)
         assert chk.drivable, (c.name, chk.problems)
+        assert chk.collision_free is (not tr.collision), (c.name, chk.problems)
+        collided.append(tr.collision)
         if tr.collision:
-            assert not chk.collision_free, c.name
+            assert len(tr) < 81                                   # the episode ended there
+            hit = [p for p in chk.problems if p.startswith("collides with")]
+            t_hit = float(hits_time(hit[0]))
+            assert tr.t[-2] - 1e-6 < t_hit <= tr.t[-1] + 1e-6, (c.name, hit, tr.t[-2:])
+        else:
+            assert len(tr) == 81
+    assert any(collided) and not all(collided)                    # both verdicts are exercised
+
+
+def hits_time(problem):
+    """The time ``t`` of a check problem ``"collides with ... at t = T s"``."""
+    return problem.split("t = ")[1].split(" s")[0]
 
 
 @pytest.mark.parametrize("yaw0,throttle", [(3.0, 0.01), (3.0, -0.01), (1.5708, 0.01)])
@@ -251,7 +266,7 @@ def test_check_catches_a_moving_obstacle(tmp_path):
     assert not chk.collision_free
     hits = [p for p in chk.problems if "moving obstacle" in p]
     assert hits, chk.problems
-    t_hit = float(hits[0].split("t = ")[1].split(" s")[0])
+    t_hit = float(hits_time(hits[0]))
     assert 1.7 <= t_hit <= 1.85, hits[0]
     # the reference motion law agrees on when: front of the car at x = 7.02
     m = ref.move_obstacles(np.array([[9.0, 8.0, 0.0, 0.5, 0.5, -1.0, 0.0]]), np.array([20.0, 20.0]))
@@ -270,8 +285,12 @@ def test_check_rejects_a_wrong_start_and_non_finite(base_case):
     tr = _traj(np.full(n, 5.0), np.full(n, 8.0), np.zeros(n))
     chk = check_trajectory(base_case, tr)
     assert not chk.drivable and any("start" in p for p in chk.problems)
-    tr = _traj(np.r_[4.0, np.nan, 4.0], np.full(3, 8.0), np.zeros(3))
-    assert not check_trajectory(base_case, tr).ok
+    assert chk.problems[0].startswith("does not start at the case's start pose")
+    # a NaN sample (or an empty trajectory) is refused outright, with the reason
+    for tr in (_traj(np.r_[4.0, np.nan, 4.0], np.full(3, 8.0), np.zeros(3)), _traj([], [], [], [])):
+        chk = check_trajectory(base_case, tr)
+        assert not (chk.ok or chk.drivable or chk.collision_free or chk.strict or chk.loose)
+        assert chk.problems == ["trajectory is empty or not finite"]
 
 
 def test_rollout_with_action_repeat_holds_each_decision(perp_env, base_case):

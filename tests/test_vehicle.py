@@ -60,9 +60,11 @@ def test_full_steer_circle_radius(drive, speed):
     x, y, yaw, v, steer = path.T
     np.testing.assert_allclose(v, speed, atol=1e-6)          # zero throttle keeps the speed
     np.testing.assert_allclose(steer, math.radians(30.0), atol=1e-6)
-    # It really went round once.
-    total_turn = np.sum(np.abs(np.angle(np.exp(1j * np.diff(np.r_[0.3, yaw])))))
-    assert total_turn > 2 * math.pi
+    # Every step turns by |v| dt tan(30 deg) / L (the new steer and speed act at once), so it
+    # really went round once: n steps of dtheta, more than a full turn.
+    dyaw = np.angle(np.exp(1j * np.diff(np.r_[0.3, yaw])))
+    np.testing.assert_allclose(dyaw, math.copysign(dtheta, speed), atol=2e-6)
+    assert n * dtheta > 2 * math.pi
     cx, cy, r = _fit_circle(x, y)
     # Euler steps of length |v| dt turning by dtheta put the points on the circle through the
     # chord polygon: radius |v| dt / (2 sin(dtheta / 2)) = closed_form * (1 + O(dtheta^2)).
@@ -70,9 +72,8 @@ def test_full_steer_circle_radius(drive, speed):
     np.testing.assert_allclose(r, abs(speed) * DT / (2 * math.sin(dtheta / 2)), rtol=2e-4)
     np.testing.assert_allclose(np.hypot(x - cx, y - cy), r, atol=2e-3)
     assert float(car_preset("default").min_turn_radius) == pytest.approx(closed_form, rel=1e-6)
-    # Left lock forward turns counter-clockwise (yaw increases); in reverse it turns the other way.
-    dyaw = np.angle(np.exp(1j * (yaw[1] - yaw[0])))
-    assert np.sign(dyaw) == np.sign(speed)
+    # (Left lock forward turns counter-clockwise, yaw increasing; in reverse the other way: the
+    # sign of dyaw above.)
     # The centre of the turn is on the left of the start heading when driving forward.
     left = np.array([-math.sin(0.3), math.cos(0.3)])
     assert np.dot([cx - 5.0, cy - 5.0], left) == pytest.approx(closed_form, rel=2e-3)
@@ -191,8 +192,13 @@ def test_presets():
     assert float(car.front_overhang) == pytest.approx(0.72, abs=1e-6)
     assert float(car.max_steer) == pytest.approx(math.radians(30.0))
     assert float(car.min_turn_radius) == pytest.approx(4.0, abs=0.05)    # "about 4.0 m"
-    # The car really fits the 4 x 2 spot.
-    assert float(car.length) < 4.0 and float(car.width) < 2.0
+    # The car really fits the 4 x 2 spot: its footprint centred in it, aligned, lies inside it
+    # with (4 - 3.57) / 2 m to spare at each end and (2 - 1.63) / 2 m at each side, and no more.
+    spot = jnp.array([10.0, 2.5, math.pi / 2, 4.0, 2.0], jnp.float32)
+    rx, ry = car.rear_axle_from_center(jnp.float32(10.0), jnp.float32(2.5), jnp.float32(math.pi / 2))
+    for shift, fits in ((0.0, True), (0.2, True), (0.23, False)):
+        foot = car.footprint(rx, ry + jnp.float32(shift), jnp.float32(math.pi / 2))
+        assert bool(jaxpark.geometry.box_inside_box(foot, spot)) is fits, shift
     tp = car_preset("tpcap")
     assert float(tp.wheelbase) == pytest.approx(2.8)
     assert float(tp.front_overhang) == pytest.approx(0.96, abs=1e-5)
@@ -217,9 +223,11 @@ def test_footprint_matches_design():
 
 
 def test_make_car_validation():
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="shorter than wheelbase"):
         make_car(3.0, 1.6, 2.8, 0.5, 0.5)          # length < wheelbase + rear overhang
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="width=-1.6"):
         make_car(3.5, -1.6, 2.3, 0.5, 0.5)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="max_steer"):
         make_car(3.5, 1.6, 2.3, 0.5, 1.7)          # steer beyond pi / 2
+    car = make_car(3.5, 1.6, 2.3, 0.5, 0.5)        # a valid one: front overhang is the rest
+    assert float(car.front_overhang) == pytest.approx(0.7, abs=1e-6)
