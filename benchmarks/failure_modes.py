@@ -3,7 +3,7 @@
     python benchmarks/failure_modes.py --policy policies/sac_mixed [--scenario mixed] [--episodes 500]
                                        [--seed 123] [--set shield_rays=128] [--json OUT]
 
-The policy drives :func:`jaxpark.rollout.rollout_cases` (the batched rollout behind ``evaluate``)
+The policy drives :func:`jaxpark.decisions.rollout_cases` (the batched rollout behind ``evaluate``)
 on ``--episodes`` lots of ``jaxpark.scenarios.sample_cases(scenario, n, seed)``. Each episode
 ends as one of:
 
@@ -89,7 +89,7 @@ def hit_classes(case, rows, scenario: str, dt: float) -> list[str]:
 
 def diagnose(policy, cases, scenario: str, seed: int = 123, batch: int = 256) -> list[dict]:
     """One row per case: outcome, what was hit, speed (m/s), time (s) and spot distance (m)."""
-    from jaxpark.rollout import rollout_cases
+    from jaxpark.decisions import rollout_cases
 
     dt = float(policy.env_config.dt)
     out = []

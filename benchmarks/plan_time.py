@@ -25,7 +25,7 @@ Methods:
   missing is skipped with a warning.
 
 ``--batched`` also plans all cases of a scenario in one vmapped, jitted call
-(:func:`jaxpark.rollout.rollout_cases` with the whole group as one batch) and reports cases per second.
+(:func:`jaxpark.decisions.rollout_cases` with the whole group as one batch) and reports cases per second.
 
 Per method and scenario: ``n``, ``median_s``, ``p95_s`` (planning wall time per case),
 ``strict_success``, ``loose_success``, ``collision_rate``, mean path length, gear shifts, final
@@ -54,7 +54,7 @@ import jax
 import jaxpark
 from jaxpark.cases import Case
 from jaxpark.planners.dispatch import hybrid_astar_planner, policy_planner
-from jaxpark.rollout import rollout_cases
+from jaxpark.decisions import rollout_cases
 from jaxpark.trajectory import Trajectory, check_trajectory
 
 LEARNED = ("sac", "dqn", "ddqn")

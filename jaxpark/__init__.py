@@ -17,7 +17,7 @@ from jaxpark.cases import Case, CaseError, load_cases, save_cases, stack_cases
 from jaxpark.env import EnvConfig, EnvParams, RewardConfig, State, make_params
 from jaxpark import env as _env
 from jaxpark.autoreset import Env, make, reset_jit as reset, reset_to_jit as reset_to, step_jit as step
-from jaxpark.rollout import make_rollout, rollout
+from jaxpark.decisions import make_rollout, rollout
 from jaxpark.scenarios import SCENARIOS, sample_cases
 from jaxpark.trajectory import Trajectory, TrajectoryCheck, check_trajectory
 from jaxpark.vehicle import Car, VehicleState, car_preset

@@ -25,7 +25,7 @@ from flax import struct
 
 from jaxpark.cases import Case
 from jaxpark.env import EnvConfig, EnvParams, State, first_state, make_params, observe_state, reset, reset_to, sample_lot
-from jaxpark.rollout import drive
+from jaxpark.decisions import drive
 
 
 @struct.dataclass
@@ -51,7 +51,7 @@ def fresh_lots(key, params: EnvParams, capacity: tuple[int, int] | None = None) 
 
 
 def autoreset_step(params: EnvParams, state: State, action, repeat: int = 1, reset_fn: ResetFn = fresh_lots):
-    """``(state, tag)``: one decision (:func:`jaxpark.rollout.drive`, ``action`` held ``repeat``
+    """``(state, tag)``: one decision (:func:`jaxpark.decisions.drive`, ``action`` held ``repeat``
     static steps) of a running state, or a restart from ``reset_fn`` of a done one; ``tag`` is
     the draw's tag where a restart happened, else False. The key stream: ``state.key`` splits
     into the next state's key, the draw's key and the observation's key."""

@@ -405,7 +405,7 @@ def sample_lot(params: EnvParams, key, capacity: tuple[int, int] | None = None) 
 def reset_env(key, params: EnvParams) -> State:
     """The first state of a freshly sampled random lot (gymnax-shaped: the key first, params
     last). ``state.key`` is the key stream the auto-reset layer (:mod:`jaxpark.autoreset`) and
-    the decision loop (:mod:`jaxpark.rollout`) draw from."""
+    the decision loop (:mod:`jaxpark.decisions`) draw from."""
     k_lot, k_obs, k_state = jax.random.split(key, 3)
     return observe_state(params, first_state(params, sample_lot(params, k_lot), k_state), k_obs)
 
@@ -459,7 +459,7 @@ def step_env(key, state: State, action, params: EnvParams) -> State:
 
     The gymnax-shaped core: pure physics, never resets (a done state steps on as it is: callers
     that want episodes reset themselves, or use :mod:`jaxpark.autoreset`), and no safety shield
-    (the shield is part of the decision loop, :func:`jaxpark.rollout.drive`).
+    (the shield is part of the decision loop, :func:`jaxpark.decisions.drive`).
     """
     return observe_state(params, advance(params, state, action), key)
 
@@ -471,7 +471,7 @@ _first_state, _observed, _advance = first_state, observe_state, advance
 
 
 def __getattr__(name):
-    moved = {"advance_held": ("jaxpark.rollout", "drive"), "decide": ("jaxpark.rollout", "shielded_action"),
+    moved = {"advance_held": ("jaxpark.decisions", "drive"), "decide": ("jaxpark.decisions", "shielded_action"),
              "step": ("jaxpark.autoreset", "step"), "Env": ("jaxpark.autoreset", "Env"),
              "make": ("jaxpark.autoreset", "make")}
     if name in moved:

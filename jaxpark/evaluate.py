@@ -1,7 +1,7 @@
 """Evaluate a policy: ``python -m jaxpark.evaluate --policy DIR (--cases FILE | --scenario NAME --episodes N) [--json OUT] [--seed S]``.
 
 Rolls the deterministic policy out on every case through the one decision loop
-(:func:`jaxpark.rollout.rollout_cases`: case ``i`` with the noise key ``split(PRNGKey(seed), n)[i]``,
+(:func:`jaxpark.decisions.rollout_cases`: case ``i`` with the noise key ``split(PRNGKey(seed), n)[i]``,
 the same as ``python -m jaxpark.plan``), ``--batch`` cases per vmapped call. With ``--cases`` each trajectory is verified by ``jaxpark.check_trajectory``
 (drivable, collision-free with sub-step interpolation, strictly parked), and that check decides
 ``strict``; with ``--scenario`` the simulator's own success flags are used (add ``--check`` to
@@ -41,7 +41,7 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256)
     """Results dict (DESIGN.md §7) of ``policy`` (a LoadedPolicy) on a list of cases."""
     import numpy as np
 
-    from jaxpark.rollout import rollout_cases, trajectory_from_rollout
+    from jaxpark.decisions import rollout_cases, trajectory_from_rollout
     from jaxpark.trajectory import check_trajectory
 
     per_case, timing = [], {"compile_s": 0.0, "run_s": 0.0}

@@ -419,7 +419,7 @@ def test_drive_is_repeated_steps_with_summed_reward(tmp_path):
     """``rollout.drive(k)`` = ``k`` single steps under the same action (rewards summed), stopping
     at the step that ends the episode."""
     from jaxpark.env import advance as _advance
-    from jaxpark.rollout import drive as advance_held
+    from jaxpark.decisions import drive as advance_held
     env = jaxpark.make("perpendicular", lidar_noise=0.0, max_steps=7)
     case = casekit.load_one(tmp_path, casekit.case_dict(moving=[]))
     s0 = env.reset_to(case, jax.random.key(0))

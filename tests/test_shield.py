@@ -10,7 +10,7 @@ import pytest
 import casekit
 import jaxpark
 from jaxpark import shield
-from jaxpark.rollout import make_rollout
+from jaxpark.decisions import make_rollout
 from jaxpark.vehicle import VehicleState, bicycle_step, car_preset
 
 CAR = car_preset("default")
@@ -150,7 +150,7 @@ def test_env_with_shield_stops_short_of_a_box_it_would_hit(tmp_path):
 
 
 def test_shield_penalty_is_charged_once_per_braked_decision(tmp_path):
-    from jaxpark.rollout import drive as advance_held
+    from jaxpark.decisions import drive as advance_held
     case = casekit.load_one(tmp_path, _toward_wall_case())
     full = jnp.array([0.0, 1.0])
     on = jaxpark.make("perpendicular", lidar_noise=0.0, shield=True, reward={"shield": 0.5})
@@ -170,7 +170,7 @@ def test_shield_penalty_is_charged_once_per_braked_decision(tmp_path):
 def test_rollout_drives_through_the_shield_like_the_env(tmp_path):
     """make_rollout with action_repeat 2 brakes where advance_held does, step for step."""
     from jaxpark.env import observe_state as _observed
-    from jaxpark.rollout import drive as advance_held
+    from jaxpark.decisions import drive as advance_held
     case = casekit.load_one(tmp_path, _toward_wall_case())
     env = jaxpark.make("perpendicular", lidar_noise=0.0, shield=True, max_steps=60)
     rows = make_rollout(env.params, lambda obs: jnp.array([0.0, 1.0]), action_repeat=2)(case, jax.random.key(3))

@@ -7,7 +7,7 @@
 
 ``python -m jaxpark.plan``, ``python -m jaxpark.render`` and ``benchmarks/plan_time.py`` all plan
 through this module. A learned policy is driven by the one decision loop,
-:func:`jaxpark.rollout.rollout_cases`, with the per-case noise keys of ``evaluate``, one case per
+:func:`jaxpark.decisions.rollout_cases`, with the per-case noise keys of ``evaluate``, one case per
 call so that each case is timed on its own: ``plan`` and ``evaluate --cases`` give the same
 outcome for every case with the same seed.
 """
@@ -72,11 +72,11 @@ def hybrid_astar_planner(config=None, overrides: Sequence[str] = ()) -> Planner:
 def policy_planner(policy, method: str | None = None, seed: int = 0, batch: int = 1) -> Planner:
     """A learned policy (anything with ``env_config``, ``act(obs)`` and ``action_repeat``, such
     as :func:`jaxpark.policies.load_policy`'s) driven on each case by the one decision loop, with
-    the noise key of case ``i`` of :func:`jaxpark.rollout.case_keys` (``seed``); ``batch``
+    the noise key of case ``i`` of :func:`jaxpark.decisions.case_keys` (``seed``); ``batch``
     cases per call (1: every case timed on its own)."""
     from jaxpark.config import to_dict
     from jaxpark.env import make_params
-    from jaxpark.rollout import rollout_cases, trajectory_from_rollout
+    from jaxpark.decisions import rollout_cases, trajectory_from_rollout
 
     method = method or getattr(policy, "method", "policy")
     params = make_params(policy.env_config)
