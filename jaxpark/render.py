@@ -12,14 +12,16 @@ Library functions:
   footprint and the moving obstacles move.
 - :func:`plot_learning_curves` ``(metrics_jsonl_paths, out_png)``: strict / loose success, return
   and alpha against env steps and wall time, one line per run.
-- :func:`plan_cases` ``(cases, method, policy_dir=None)``: trajectories of Hybrid A* or of a
-  shipped learned policy (``jaxpark.policies.load_policy``) on the cases.
+
+``render`` only draws: with ``--method`` the command line plans through the one planner
+interface, :func:`jaxpark.planners.dispatch.make_planner` (as ``python -m jaxpark.plan`` does,
+with the same ``--seed`` default, so it draws the trajectories ``plan`` writes).
 
 Command line::
 
     python -m jaxpark.render --cases cases/perpendicular.json --out lots.png            # lots only
     python -m jaxpark.render --cases FILE --method hybrid_astar --out fig2.png           # plan + draw
-    python -m jaxpark.render --cases FILE --method sac --policy policies/sac_mixed --out sac.png
+    python -m jaxpark.render --cases FILE --method sac --policy policies/sac_mixed --seed 12345 --out sac.png
     python -m jaxpark.render --cases FILE --trajectory plans/ --out plans.png            # plan's DIR
     python -m jaxpark.render --cases FILE --case perp-003 --method hybrid_astar --out ep.gif
     python -m jaxpark.render --metrics runs/a/metrics.jsonl runs/b/metrics.jsonl --out curves.png
@@ -32,7 +34,6 @@ method.
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import math
 import os
@@ -54,11 +55,9 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import FancyArrow, Patch, Polygon, Rectangle  # noqa: E402
 from matplotlib.ticker import EngFormatter  # noqa: E402
 
-from jaxpark.cases import Case, CaseError, load_cases, pad_case  # noqa: E402
-from jaxpark.trajectory import Trajectory, TrajectoryCheck, check_trajectory, path_stats  # noqa: E402
-
-LEARNED_METHODS = ("sac", "dqn", "ddqn")
-METHODS = ("hybrid_astar",) + LEARNED_METHODS
+from jaxpark.cases import Case, CaseError, load_cases  # noqa: E402
+from jaxpark.trajectory import (Trajectory, TrajectoryCheck, check_trajectory, moving_obstacle_track,  # noqa: E402
+                                path_stats)
 
 # Colours (colour-blind friendly: blue / vermilion for the gears).
 C_FLOOR, C_WALL = "#f5f4ef", "#3b3b3b"
@@ -96,23 +95,12 @@ def _footprints(case: Case, x, y, yaw) -> np.ndarray:
 
 
 def moving_track(case: Case, n_samples: int, dt: float) -> np.ndarray:
-    """Real moving boxes ``[n_samples, M_real, 7]`` at ``t = k dt``: a NumPy twin of
-    :func:`jaxpark.env.move_obstacles` (constant velocity, a component flips when the centre
-    would leave the lot, yaw kept)."""
-    moving = np.asarray(case.moving, np.float64)[np.asarray(case.moving_mask, bool)]
-    lot = np.asarray(case.lot, np.float64)
-    out = np.empty((max(n_samples, 1),) + moving.shape)
-    cur = moving.copy()
-    out[0] = cur
-    for k in range(1, n_samples):
-        vel = cur[:, 5:7]
-        ahead = cur[:, :2] + vel * dt
-        vel = np.where((ahead < 0.0) | (ahead > lot), -vel, vel)
-        cur = cur.copy()
-        cur[:, :2] += vel * dt
-        cur[:, 5:7] = vel
-        out[k] = cur
-    return out
+    """Real moving boxes ``[n_samples, M_real, 7]`` at ``t = k dt``, moved by the simulator's own
+    law (:func:`jaxpark.pedestrians.move_obstacles`, through
+    :func:`jaxpark.trajectory.moving_obstacle_track`), so the pictures show where the simulator
+    and the trajectory check put them."""
+    mask = np.asarray(case.moving_mask, bool)
+    return moving_obstacle_track(case, max(int(n_samples), 1), dt)[:, mask].astype(np.float64)
 
 
 def _gear_signs(traj: Trajectory) -> np.ndarray:
@@ -569,59 +557,21 @@ def _run_label(path: str) -> str:
 
 
 # ---------------------------------------------------------------------------------------------
-# Planning for the pictures.
+# The command line.
 
-def _policies_module():
-    # importlib (not `from jaxpark import policies`) so that tests can swap the module in sys.modules.
-    return importlib.import_module("jaxpark.policies")
+def _plan(cases: list[Case], method: str, policy: str | None, hybrid_config: str | None, seed: int) -> list[Trajectory]:
+    """The trajectories of ``method`` on ``cases``, planned by the one planner interface
+    (:func:`jaxpark.planners.dispatch.make_planner`), as ``python -m jaxpark.plan`` plans them."""
+    from jaxpark.planners.dispatch import make_planner
 
-
-def _common_capacity(cases: Sequence[Case]) -> list[Case]:
-    n = max(c.capacity[0] for c in cases)
-    m = max(c.capacity[1] for c in cases)
-    return [pad_case(c, n, m) for c in cases]
-
-
-def plan_cases(cases: Sequence[Case], method: str, policy_dir: str | None = None,
-               hybrid_config=None, key_seed: int = 0) -> list[Trajectory]:
-    """Trajectories of ``method`` on ``cases``.
-
-    ``hybrid_astar``: :func:`jaxpark.planners.hybrid_astar.plan` per case (``hybrid_config``: a
-    ``HybridAStarConfig``, a YAML path or ``None``). ``sac``/``dqn``/``ddqn``: the policy in
-    ``policy_dir`` (``jaxpark.policies.load_policy``) driven by :func:`jaxpark.make_rollout` on
-    each case, compiled once on the first case (so each ``time_s`` is a warm rollout).
-    """
-    import jax
-
-    from jaxpark.env import make_params
-    from jaxpark.trajectory import make_rollout, rollout
-
-    cases = list(cases)
     if method == "hybrid_astar":
-        from jaxpark.planners import hybrid_astar
-        cfg = hybrid_config
-        if isinstance(cfg, (str, os.PathLike)):
-            cfg = hybrid_astar.load_hybrid_astar_config(cfg)
-        return [hybrid_astar.plan(c, cfg) for c in cases]
-    if method not in LEARNED_METHODS and policy_dir is None:
-        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
-    if policy_dir is None:
-        raise ValueError(f"method {method!r} needs --policy DIR (a trained policy directory)")
-    if not os.path.isdir(policy_dir):
-        raise FileNotFoundError(f"policy directory {policy_dir!r} does not exist")
-    policy = _policies_module().load_policy(policy_dir)
-    if getattr(policy, "method", method) != method:
-        warnings.warn(f"{policy_dir} holds a {policy.method!r} policy, not {method!r}; drawing it as {policy.method!r}")
-        method = policy.method
-    params = make_params(policy.env_config)
-    runner = make_rollout(params, policy.act, action_repeat=policy.action_repeat)
-    padded = _common_capacity(cases)
-    key = jax.random.key(key_seed)
-    jax.block_until_ready(runner(padded[0].strip(), key))  # compile once
-    out = []
-    for case, p in zip(cases, padded):
-        out.append(rollout(params, policy.act, p, key=key, method=method, runner=runner))
-    return out
+        planner = make_planner(method, config=hybrid_config)
+    else:
+        planner = make_planner(method, policy=policy, seed=seed)
+        got = getattr(planner.policy, "method", method)
+        if got and got != method:
+            warnings.warn(f"{policy} holds a {got!r} policy, drawn as --method {method}")
+    return list(planner.plan(cases))
 
 
 def _trajectories_from(path: str, cases: Sequence[Case]) -> tuple[list[Trajectory | None], str | None]:
@@ -681,6 +631,8 @@ def _select(cases: list[Case], names: Sequence[str] | None, max_cases: int, path
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from jaxpark.planners.dispatch import LEARNED, METHODS
+
     parser = argparse.ArgumentParser(
         prog="python -m jaxpark.render", description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -691,7 +643,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--max-cases", type=int, default=6, help="at most this many cases when --case is omitted (default 6)")
     parser.add_argument("--method", choices=METHODS, help="plan the trajectories with this method")
     parser.add_argument("--policy", metavar="DIR", help="trained policy directory for a learned --method")
-    parser.add_argument("--hybrid-config", metavar="YAML", help="Hybrid A* config (default: the planner's defaults)")
+    parser.add_argument("--hybrid-config", metavar="YAML",
+                        help="Hybrid A* config (default: configs/hybrid_astar.yaml when present, else the planner's defaults)")
+    parser.add_argument("--seed", type=int, default=12345,
+                        help="seed of the sensor noise of a learned --method (default 12345, as evaluate and plan)")
     parser.add_argument("--trajectory", metavar="CSV_OR_JSON_OR_DIR",
                         help="a trajectory file for one case, or a directory of NAME.csv/NAME.json (jaxpark.plan --out)")
     parser.add_argument("--metrics", nargs="+", metavar="JSONL", help="plot learning curves of these metrics.jsonl files")
@@ -720,8 +675,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("give either --method (plan here) or --trajectory (draw a saved one), not both")
         if args.policy and not args.method:
             parser.error("--policy needs --method sac|dqn|ddqn")
-        if args.method in LEARNED_METHODS and not args.policy:
+        if args.method in LEARNED and not args.policy:
             parser.error(f"--method {args.method} needs --policy DIR (e.g. policies/{args.method}_perpendicular)")
+        if args.method == "hybrid_astar" and args.policy:
+            parser.error("--policy is only for the learned methods (sac, dqn, ddqn)")
+        if args.hybrid_config and args.method != "hybrid_astar":
+            parser.error("--hybrid-config needs --method hybrid_astar")
         if args.max_cases < 1:
             parser.error("--max-cases must be at least 1")
         all_cases = load_cases(args.cases)
@@ -732,7 +691,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         trajectories: list[Trajectory | None] = [None] * len(cases)
         if args.method:
             t0 = time.perf_counter()
-            trajectories = plan_cases(cases, args.method, args.policy, args.hybrid_config)
+            trajectories = _plan(cases, args.method, args.policy, args.hybrid_config, args.seed)
             print(f"planned {len(cases)} case(s) with {args.method} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
         elif args.trajectory:
             trajectories, method = _trajectories_from(args.trajectory, cases)
@@ -751,7 +710,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           f"plan={t.time_s:.3f}s drive={t.t[-1]:.1f}s length={length:.1f}m shifts={shifts}")
         print(f"wrote {out}")
         return 0
-    except (CaseError, FileNotFoundError, ValueError, ImportError) as e:
+    except (CaseError, OSError, ValueError, ImportError) as e:   # ConfigError is a ValueError
         print(f"error: {e}", file=sys.stderr)
         return 2
 

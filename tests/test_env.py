@@ -5,7 +5,6 @@ import dataclasses
 import math
 
 import chex
-import flax
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -100,14 +99,36 @@ def test_public_surface(perp_env, tmp_path):
     assert float(s.vehicle.x) == pytest.approx(4.0) and float(s.vehicle.y) == pytest.approx(8.0)
     assert float(s.vehicle.yaw) == 0.0 and float(s.vehicle.v) == 0.0
     assert s.obs.shape == (D,) and not bool(s.done) and int(s.info["steps"]) == 0
-    # params: a flax struct dataclass whose leaves are arrays (static fields are not leaves)
-    assert dataclasses.is_dataclass(env.params) and hasattr(env.params, "replace")
-    assert isinstance(env.params, jaxpark.EnvParams)
-    leaves = jax.tree_util.tree_leaves(env.params)
-    assert leaves and all(isinstance(l, (jax.Array, np.ndarray, np.generic)) for l in leaves)
-    assert {"scenario", "n_rays", "grid_size"} & {type(l).__name__ for l in leaves} == set()
     assert env.params.n_rays == 64 and env.params.grid_size == 16
-    assert flax.struct.dataclass is not None
+
+
+STATIC_PARAMS = {"scenario", "n_rays", "grid_size", "max_obstacles", "max_moving", "shield", "scan_rays", "shield_scan",
+                 "shield_substitute", "lidar_reduce", "rs_shaping", "track_moving"}
+
+
+def test_params_leaves_are_the_array_fields_and_static_fields_shape_the_treedef():
+    """EnvParams is a flax struct dataclass: its leaves are exactly those of its array fields;
+    the shape-determining fields are static (``pytree_node=False``): not leaves, but part of the
+    treedef, so changing one is a new structure (a new compile), not a new value."""
+    params = jaxpark.make("perpendicular", lidar_noise=0.0).params
+    assert isinstance(params, jaxpark.EnvParams) and dataclasses.is_dataclass(params)
+    fields = dataclasses.fields(params)
+    static = {f.name for f in fields if not f.metadata.get("pytree_node", True)}
+    assert static == STATIC_PARAMS
+    leaves = jax.tree_util.tree_leaves(params)
+    array_fields = [f.name for f in fields if f.name not in static]
+    assert len(leaves) == sum(len(jax.tree_util.tree_leaves(getattr(params, name))) for name in array_fields)
+    assert all(isinstance(l, (jax.Array, np.ndarray, np.generic)) for l in leaves)
+    treedef = jax.tree_util.tree_structure(params)
+    changed = {"scenario": "parallel", "n_rays": 32, "grid_size": 8, "shield": True, "lidar_reduce": "min",
+               "track_moving": 2, "max_obstacles": 20}
+    for name, value in changed.items():
+        other = params.replace(**{name: value})
+        assert jax.tree_util.tree_structure(other) != treedef, name
+        assert len(jax.tree_util.tree_leaves(other)) == len(leaves), name
+    # an array field changes a leaf, not the structure
+    noisy = params.replace(lidar_noise=jnp.float32(0.3))
+    assert jax.tree_util.tree_structure(noisy) == treedef
 
 
 def test_reset_to_obs_head_matches_reference(perp_env, tmp_path):
@@ -142,13 +163,30 @@ def test_compiles_once_and_shapes_are_static(batch, perp_env):
     struct0 = jax.tree_util.tree_structure(s)
     shapes0 = [(a.shape, a.dtype) for a in jax.tree_util.tree_leaves(s)]
     noisy = jaxpark.make("perpendicular", lidar_noise=0.3, max_steps=7).params
+    resets = 0
     for i in range(12):
+        prev = s
         s = vstep(noisy if i % 2 else perp_env.params, s, jnp.full((N, 2), 0.1 * i - 0.5, jnp.float32))
         assert jax.tree_util.tree_structure(s) == struct0
         assert [(a.shape, a.dtype) for a in jax.tree_util.tree_leaves(s)] == shapes0
-    assert int(np.asarray(s.done).sum()) >= 0
-    # the history (60 steps with resets) used the same compiled function
-    assert len(batch["history"]) == T + 1
+        was_done, steps_before = np.asarray(prev.done), np.asarray(prev.info["steps"])
+        steps = np.asarray(s.info["steps"])
+        if i == 7:
+            # step 8 runs under max_steps = 7: every lot that got that far is truncated (or ended)
+            reached = steps_before == 7
+            assert reached.sum() > N // 4
+            assert np.asarray(s.done)[reached].all()
+            assert (np.asarray(s.info["truncated"]) | np.asarray(s.info["terminated"]))[reached].all()
+        # auto-reset out of every done state: a fresh lot, steps 0, reward 0, not done
+        assert np.all(steps[was_done] == 0) and np.all(np.asarray(s.reward)[was_done] == 0.0)
+        assert not np.asarray(s.done)[was_done].any()
+        spots_before, spots = np.asarray(prev.case.spot)[was_done], np.asarray(s.case.spot)[was_done]
+        assert np.all(np.any(np.abs(spots - spots_before) > 1e-6, axis=-1))
+        assert np.all(steps[~was_done] == steps_before[~was_done] + 1)
+        resets += int(was_done.sum())
+    assert resets > N // 4                        # the max_steps = 7 truncations came back as resets
+    # one compiled function for all of it: the fixture's 60 steps, both params, new states
+    assert vstep._cache_size() == 1
 
 
 def test_vmap_over_params(batch, perp_env):
@@ -404,12 +442,15 @@ def test_bad_make_options_raise():
         jaxpark.make("diagonal")
     with pytest.raises(TypeError, match="lidar_nosie"):
         jaxpark.make("perpendicular", lidar_nosie=0.0)
-    for bad in (dict(dt=0.0), dict(dt=-0.1), dict(dt=float("nan")), dict(max_speed=-1.0), dict(n_rays=0),
-                dict(grid_size=0), dict(max_steps=0), dict(lidar_noise=-0.01), dict(lidar_range=0.0),
-                dict(car="bus"), dict(lidar_noise=float("inf"))):
-        with pytest.raises((ValueError, TypeError)):
+    for bad, match in ((dict(dt=0.0), "dt must be a positive number"), (dict(dt=-0.1), "dt must be a positive"),
+                       (dict(dt=float("nan")), "dt must be a positive"), (dict(max_speed=-1.0), "max_speed must be"),
+                       (dict(n_rays=0), "n_rays must be at least 1"), (dict(grid_size=0), "grid_size must be at least 1"),
+                       (dict(max_steps=0), "max_steps must be at least 1"), (dict(lidar_noise=-0.01), "lidar_noise must be >= 0"),
+                       (dict(lidar_range=0.0), "lidar_range must be a positive"), (dict(car="bus"), "car preset 'bus'"),
+                       (dict(lidar_noise=float("inf")), "lidar_noise must be >= 0, got inf")):
+        with pytest.raises(ValueError, match=match):
             jaxpark.make("parallel", **bad)
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError, match="bogus"):
         jaxpark.make("mixed", reward={"bogus": 1.0})
     env = jaxpark.make("mixed", reward={"success": 3.0}, n_rays=32)
     assert float(env.params.reward.success) == 3.0 and env.params.n_rays == 32 and env.obs_dim == 9 + 32 + 256

@@ -381,13 +381,16 @@ def test_plan_cli_bad_case_file(tmp_path, capsys):
 
 
 def test_plan_cli_learned_method_with_a_stand_in_policy(tmp_path, lots, monkeypatch, capsys):
-    """The sac/dqn/ddqn path: load_policy -> make_rollout, compiled once, then timed per case."""
-    import jaxpark.policies
+    """The sac/dqn/ddqn path: load_policy -> the decision loop, compiled once, then timed per case.
+    The policy is a stand-in module in sys.modules (the planner finds jaxpark.policies there), so
+    no shipped policy has to load."""
     from jaxpark.plan import main
 
     stand_in = types.SimpleNamespace(method="sac", env_config=jaxpark.EnvConfig(n_rays=8, grid_size=4, max_steps=15),
                                      act=lambda obs: jnp.zeros(2, jnp.float32), action_repeat=2)
-    monkeypatch.setattr(jaxpark.policies, "load_policy", lambda d: stand_in)
+    policies = types.ModuleType("jaxpark.policies")
+    policies.load_policy = lambda d: stand_in
+    monkeypatch.setitem(sys.modules, "jaxpark.policies", policies)
     cases_file = tmp_path / "cases.json"
     names = _tiny_case_file(cases_file, lots)
     out = tmp_path / "out"
@@ -400,7 +403,12 @@ def test_plan_cli_learned_method_with_a_stand_in_policy(tmp_path, lots, monkeypa
         assert SUMMARY_CASE_KEYS <= set(rec) and not rec["strict"]
         traj = jaxpark.Trajectory.load(out / rec["csv"])
         assert len(traj) == 16  # the start + max_steps (two-step decisions stop at the odd 15th step)
-    # An unloadable policy is a clear error, not a traceback.
-    monkeypatch.setattr(jaxpark.policies, "load_policy", lambda d: (_ for _ in ()).throw(ValueError("not a policy")))
+    # An unloadable policy or a missing directory is a clear error that names it, not a traceback.
+    capsys.readouterr()
+    monkeypatch.setattr(policies, "load_policy", lambda d: (_ for _ in ()).throw(ValueError("not a policy")))
     assert main(["--method", "dqn", "--policy", str(tmp_path), "--cases", str(cases_file), "--out", str(out)]) == 2
-    assert "not a policy" in capsys.readouterr().err
+    err = capsys.readouterr().err.strip()
+    assert err == f"error: cannot load the policy in {tmp_path}: not a policy"
+    missing = tmp_path / "no-such-policy"
+    assert main(["--method", "sac", "--policy", str(missing), "--cases", str(cases_file), "--out", str(out)]) == 2
+    assert capsys.readouterr().err.strip() == f"error: no policy directory {str(missing)!r}"

@@ -54,8 +54,15 @@ def test_min_reduction_shows_a_pole_between_the_observed_rays(tmp_path):
 
 def test_lidar_rays_alone_makes_a_dense_scan_and_the_larger_of_two_wins(tmp_path):
     case = casekit.thin_pole_case(tmp_path)
-    env = jaxpark.make("perpendicular", n_rays=8, grid_size=1, lidar_rays=32)
-    assert env.reset_to(case, jax.random.key(0)).info["lidar"].shape == (32,)
+    common = dict(n_rays=8, grid_size=1, lidar_noise=0.0)
+    dense = jaxpark.make("perpendicular", lidar_rays=32, **common).reset_to(case, jax.random.key(0))
+    sparse = jaxpark.make("perpendicular", **common).reset_to(case, jax.random.key(0))
+    scan, rays = np.asarray(dense.info["lidar"]), np.asarray(sparse.info["lidar"])
+    assert scan.shape == (32,) and rays.shape == (8,)
+    # every 4th ray of the dense scan is the 8-ray scan's ray, exactly (the same directions)
+    np.testing.assert_array_equal(scan[::4], rays)
+    np.testing.assert_array_equal(np.asarray(dense.obs), np.asarray(sparse.obs))   # subsample is the default
+    assert len(np.unique(scan)) > 8 and np.any(scan[1::4] != scan[::4])            # the others are rays of their own
     both = jaxpark.make("perpendicular", n_rays=8, grid_size=1, lidar_rays=16, shield=True, shield_rays=64)
     assert both.params.scan_rays == 64
 

@@ -62,7 +62,8 @@ def test_plan_time_json_and_markdown(tmp_path, monkeypatch, capsys):
     out_json, out_md = tmp_path / "out" / "plan_time.json", tmp_path / "out" / "table2.md"
     with pytest.warns(UserWarning, match="skipping dqn"):
         plan_time.main(["--cases", str(cases_path), "--methods", ",".join(methods), "--policies-dir", str(policies),
-                        "--max-steps", "20", "--batched", "--json", str(out_json), "--markdown", str(out_md)])
+                        "--max-steps", "20", "--batched", "--json", str(out_json), "--markdown", str(out_md),
+                        "--hybrid-set", "time_limit_s=0"])     # node budget only: the same plan on any machine
     data = json.loads(out_json.read_text())
     assert set(data) >= {"methods", "machine"}
     assert {"cpu", "cores", "jax"} <= set(data["machine"])
@@ -73,14 +74,27 @@ def test_plan_time_json_and_markdown(tmp_path, monkeypatch, capsys):
         r = data["methods"][method]["perpendicular"]
         assert {"n", "median_s", "p95_s", "strict_success", "loose_success"} <= set(r)
         assert r["n"] == 2 and len(r["per_case"]) == 2
-        assert 0.0 <= r["strict_success"] <= 1.0 and 0.0 <= r["loose_success"] <= 1.0
+        assert [c["name"] for c in r["per_case"]] == ["perp-a", "perp-b"]
+        assert r["loose_success"] >= r["strict_success"]
+        for c in r["per_case"]:
+            assert c["loose"] or not c["strict"]
         assert 0.0 < r["median_s"] <= r["p95_s"]
         for key in ("collision_rate", "mean_length_m", "mean_gear_shifts", "mean_final_position_error_m",
                     "mean_final_yaw_error_deg"):
             assert key in r
+    if "hybrid_astar" in expected:         # the easy hand-made lot: Hybrid A* parks it, strictly
+        ha = data["methods"]["hybrid_astar"]["perpendicular"]
+        assert ha["strict_success"] == 1.0 and ha["loose_success"] == 1.0 and ha["collision_rate"] == 0.0
+        assert all(c["strict"] and c["drivable"] and not c["collision"] for c in ha["per_case"])
     sac = data["methods"]["sac"]["perpendicular"]
-    assert sac["compile_s"] > 0 and sac["batched"]["cases_per_s"] > 0
-    assert sac["strict_success"] == 0.0  # a constant action does not park
+    assert sac["compile_s"] > 0
+    batched = sac["batched"]
+    assert batched["n"] == 2 and batched["wall_s"] > 0
+    assert batched["cases_per_s"] == pytest.approx(2 / batched["wall_s"], rel=1e-9)
+    assert sac["strict_success"] == 0.0 and sac["loose_success"] == 0.0  # a constant action does not park
+    assert batched["env_strict_success"] == 0.0
+    # 20 steps of a constant action, two per decision: every case runs the full 20 steps
+    assert all(c["samples"] == 21 and not c["collision"] for c in sac["per_case"])
     md = out_md.read_text()
     assert md.count("| method |") >= 2 and "perpendicular" in md and data["machine"]["cpu"] in md
     printed = capsys.readouterr().out

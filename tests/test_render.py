@@ -10,6 +10,8 @@ short rollout of a constant policy (cheap sensors), hand-made trajectories, a ha
 
 import json
 import math
+import sys
+import types
 
 import jax.numpy as jnp
 import matplotlib.pyplot as plt
@@ -287,6 +289,39 @@ def test_moving_obstacle_box_and_path(tmp_path):
     assert found_at(img, r, c, render.C_MOVING, 40, r=2).any()
 
 
+def test_moving_track_is_the_simulator_s(tmp_path):
+    """The drawn pedestrians are where the simulator puts them: ``moving_track`` equals the env's
+    own moving boxes step by step (``jaxpark.env.advance``), reflections off the walls included,
+    and only the real (masked) rows are returned."""
+    import jax
+
+    from jaxpark.env import advance
+
+    case = casekit.load_one(tmp_path, casekit.case_dict(name="bouncy", obstacles=[], moving=[
+        {"x": 0.4, "y": 10.0, "yaw": 0.2, "length": 0.5, "width": 0.5, "vx": -1.2, "vy": 0.0},
+        {"x": 19.7, "y": 19.8, "yaw": 0.0, "length": 0.4, "width": 0.4, "vx": 1.0, "vy": 1.1},
+        {"x": 15.0, "y": 0.3, "yaw": 1.0, "length": 0.6, "width": 0.4, "vx": 0.0, "vy": -0.9}]))
+    assert case.capacity[1] > 3                                       # empty moving slots too
+    params = jaxpark.make_params(jaxpark.EnvConfig(n_rays=8, grid_size=1, lidar_noise=0.0))
+    n = 40
+
+    @jax.jit
+    def simulate(case):
+        def one(state, _):
+            state = advance(params, state, jnp.zeros(2))
+            return state, state.moving
+        start = jaxpark.reset_to(params, case, jax.random.key(0))
+        return jnp.concatenate([start.moving[None], jax.lax.scan(one, start, None, length=n)[1]])
+
+    want = np.asarray(simulate(case.strip()))[:, :3]
+    got = render.moving_track(case, n + 1, 0.1)
+    assert got.shape == (n + 1, 3, 7)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-5)   # float32; XLA may fuse x + v dt (an ulp)
+    # each bounced off its wall(s): the velocity components toward them flipped, the others kept
+    np.testing.assert_allclose(got[-1, :, 5:7], [[1.2, 0.0], [-1.0, -1.1], [0.0, 0.9]], atol=1e-6)
+    assert np.all((got[:, :, :2] >= 0.0) & (got[:, :, :2] <= 20.0))
+
+
 def test_collision_is_marked(tmp_path, base):
     """Driving into the static box: a red footprint where the first collision happens and the
     title in the failure colour (``check_trajectory``'s verdict)."""
@@ -427,6 +462,157 @@ def test_bad_arguments(lot, tmp_path):
         render.main(["--help"])
     assert e.value.code == 0
     assert not (tmp_path / "x.png").exists()
+
+
+class _StandInPolicy:
+    """What ``jaxpark.policies.load_policy`` returns, as far as the planner uses it: a small
+    deterministic function of a noisy observation (no trained policy has to load)."""
+
+    method = "sac"
+    action_repeat = 2
+
+    def __init__(self, path):
+        self.path = str(path)
+        self.env_config = jaxpark.EnvConfig(n_rays=8, grid_size=2, lidar_noise=0.2, max_steps=25)
+
+    def act(self, obs):
+        return jnp.stack([jnp.tanh(5.0 * (obs[10] - obs[16])), jnp.tanh(1.0 + 3.0 * (obs[9] - obs[13]))])
+
+    def with_env(self, overrides):
+        assert not overrides
+        return self
+
+    def env_params(self):
+        return jaxpark.make_params(self.env_config)
+
+
+@pytest.fixture
+def policy_dir(tmp_path, monkeypatch):
+    """A policy directory whose policy is :class:`_StandInPolicy` (a stand-in ``jaxpark.policies``
+    module in ``sys.modules``, where the planner interface finds it)."""
+    directory = tmp_path / "policy"
+    directory.mkdir()
+    module = types.ModuleType("jaxpark.policies")
+    module.load_policy = lambda d: _StandInPolicy(d)
+    monkeypatch.setitem(sys.modules, "jaxpark.policies", module)
+    return directory
+
+
+@pytest.fixture
+def planner_calls(monkeypatch):
+    """Spies on ``jaxpark.planners.dispatch.make_planner``: ``(calls, yielded)``, the arguments of
+    every call and the trajectories its planners yielded. Render must plan through it."""
+    from jaxpark.planners import dispatch
+
+    calls, yielded, real = [], [], dispatch.make_planner
+
+    def spy(method, **kwargs):
+        calls.append((method, kwargs))
+        planner = real(method, **kwargs)
+        run = planner.run
+
+        def recorded(p, cases):
+            for traj in run(p, cases):
+                yielded.append(traj)
+                yield traj
+
+        planner.run = recorded
+        return planner
+
+    monkeypatch.setattr(dispatch, "make_planner", spy)
+    return calls, yielded
+
+
+def test_cli_learned_method_plans_through_make_planner(lot, tmp_path, policy_dir, planner_calls, saved, capsys,
+                                                       monkeypatch):
+    """``--method sac --policy DIR``: one ``make_planner`` call with evaluate's and plan's default
+    seed (12345), and the trajectories it yields are the ones drawn, where they go."""
+    path, cases, _ = lot
+    calls, yielded = planner_calls
+    drawn, real_render_cases = [], render.render_cases
+    monkeypatch.setattr(render, "render_cases", lambda cs, ts, out, **kw: drawn.extend(ts) or real_render_cases(cs, ts, out, **kw))
+    out = tmp_path / "sac.png"
+    assert render.main(["--cases", str(path), "--method", "sac", "--policy", str(policy_dir), "--out", str(out)]) == 0
+    assert calls == [("sac", {"policy": str(policy_dir), "seed": 12345})]
+    assert len(yielded) == 2 and all(d is y for d, y in zip(drawn, yielded))
+    _assert_png(out)
+    img = read_rgb(out)
+    (fig,) = saved
+    m = Mapping(fig, img.shape)
+    printed = capsys.readouterr().out
+    for case, ax, traj in zip(cases, _panels(fig), yielded):
+        assert traj.method == "sac" and len(traj) > 5
+        assert ax.get_title().startswith(f"{case.name} · sac")
+        r, c = m.px(ax, traj.x[2:-1], traj.y[2:-1])
+        gear = found_at(img, r, c, render.C_FORWARD, 6) | found_at(img, r, c, render.C_REVERSE, 6)
+        assert gear.mean() > 0.9
+        check = jaxpark.check_trajectory(case, traj)
+        line = next(l for l in printed.splitlines() if l.strip().startswith(case.name))
+        assert f"strict={int(check.strict)} loose={int(check.loose)} collision={int(not check.collision_free)}" in line
+
+
+def test_cli_passes_seed_and_hybrid_config_to_the_planner(lot, tmp_path, monkeypatch):
+    """``--seed`` reaches the learned planner, ``--hybrid-config`` the Hybrid A* one (a stand-in
+    planner here: the wiring, not the planning, is under test)."""
+    from jaxpark.planners import dispatch
+
+    path, cases, traj = lot
+    calls = []
+
+    def fake(method, **kwargs):
+        calls.append((method, kwargs))
+        return dispatch.Planner(method=method, config={}, run=lambda p, cs: iter([traj] * len(cs)))
+
+    monkeypatch.setattr(dispatch, "make_planner", fake)
+    args = ["--cases", str(path), "--case", cases[0].name, "--out", str(tmp_path / "x.png")]
+    assert render.main(args + ["--method", "ddqn", "--policy", str(tmp_path), "--seed", "7"]) == 0
+    yaml = tmp_path / "ha.yaml"
+    yaml.write_text("margin: 0.1\n")
+    assert render.main(args + ["--method", "hybrid_astar", "--hybrid-config", str(yaml)]) == 0
+    assert render.main(args + ["--method", "hybrid_astar"]) == 0
+    assert calls == [("ddqn", {"policy": str(tmp_path), "seed": 7}), ("hybrid_astar", {"config": str(yaml)}),
+                     ("hybrid_astar", {"config": None})]
+
+
+def test_cli_planning_errors_are_one_line(lot, tmp_path, capsys, monkeypatch):
+    """A bad method, policy or config: exit status 2 and one line that names the problem; nothing
+    is drawn."""
+    path, _, _ = lot
+    out = tmp_path / "x.png"
+    args = ["--cases", str(path), "--out", str(out)]
+
+    def usage_error(extra, words):
+        with pytest.raises(SystemExit) as e:
+            render.main(args + extra)
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and all(w in err for w in words), err
+
+    usage_error(["--method", "ppo"], ["--method", "invalid choice: 'ppo'"])
+    usage_error(["--method", "sac"], ["--method sac needs --policy DIR"])
+    usage_error(["--policy", str(tmp_path)], ["--policy needs --method"])
+    usage_error(["--method", "hybrid_astar", "--policy", str(tmp_path)], ["--policy is only for the learned methods"])
+    usage_error(["--method", "sac", "--policy", str(tmp_path), "--hybrid-config", "ha.yaml"],
+                ["--hybrid-config needs --method hybrid_astar"])
+
+    def error(extra, message):
+        assert render.main(args + extra) == 2
+        err = capsys.readouterr().err
+        assert err.strip() == f"error: {message}" and err.count("\n") == 1, err
+
+    module = types.ModuleType("jaxpark.policies")       # a stand-in whose every policy fails to load
+    module.load_policy = lambda d: (_ for _ in ()).throw(ValueError("policy.json: not a policy"))
+    monkeypatch.setitem(sys.modules, "jaxpark.policies", module)
+    missing = tmp_path / "no-such-policy"
+    error(["--method", "sac", "--policy", str(missing)], f"no policy directory {str(missing)!r}")
+    error(["--method", "dqn", "--policy", str(tmp_path)], f"cannot load the policy in {tmp_path}: policy.json: not a policy")
+    error(["--method", "hybrid_astar", "--hybrid-config", str(tmp_path / "nope.yaml")],
+          f"{tmp_path / 'nope.yaml'}: no such config file")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("no_such_key: 1\n")
+    assert render.main(args + ["--method", "hybrid_astar", "--hybrid-config", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "no_such_key" in err and err.count("\n") == 1, err
+    assert not out.exists()
 
 
 def test_cli_trajectory_directory(lot, tmp_path, saved):

@@ -68,7 +68,12 @@ def test_a_lot_without_moving_obstacles_has_empty_tracks(tmp_path):
     assert np.all(np.asarray(state.obs[-10:]) == 0.0)
     perp = jaxpark.make("perpendicular", jaxpark.EnvConfig(track_moving=2))   # no moving slots at all
     assert perp.params.max_moving == 0
-    assert perp.reset(jax.random.PRNGKey(1)).obs.shape == (perp.obs_dim,)
+    base = envlib.OBS_HEAD + perp.params.n_rays + perp.params.grid_size ** 2
+    for seed in (1, 2):
+        obs = np.asarray(perp.reset(jax.random.PRNGKey(seed)).obs)
+        assert obs.shape == (perp.obs_dim,) == (base + 10,)
+        np.testing.assert_array_equal(obs[base:], np.zeros(10))      # both track slots exactly 0
+        assert np.any(obs[:base] != 0.0)                              # (the rest is a real observation)
 
 
 def test_negative_track_moving_is_rejected():
