@@ -298,6 +298,5 @@ def load_cases(path: str | os.PathLike, max_obstacles: int = MAX_OBSTACLES, max_
 
 def save_cases(path: str | os.PathLike, cases: Sequence[Case]) -> None:
     """Writes cases as a ``jaxpark-cases/1`` JSON file."""
-    with open(path, "w", encoding="utf-8") as f:
-        json.dump({"format": FORMAT, "cases": [case_to_json(c) for c in cases]}, f, indent=1)
-        f.write("\n")
+    from jaxpark.fileio import write_json
+    write_json(path, {"format": FORMAT, "cases": [case_to_json(c) for c in cases]})

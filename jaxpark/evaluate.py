@@ -106,8 +106,12 @@ def main(argv=None) -> int:
         result["env_overrides"] = list(args.set)
     print(json.dumps({k: v for k, v in result.items() if k != "per_case"}))
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=1)
+        from jaxpark.fileio import WriteError, write_json
+        try:
+            write_json(args.json, result)
+        except WriteError as e:   # the results are printed above, not lost
+            print(f"error: {e}", file=sys.stderr)
+            return 1
     return 0
 
 

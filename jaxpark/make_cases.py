@@ -12,6 +12,7 @@ import sys
 
 import jaxpark
 from jaxpark.cases import save_cases
+from jaxpark.fileio import WriteError
 from jaxpark.scenarios import SCENARIOS, sample_cases
 from jaxpark.vehicle import CAR_PRESETS, car_preset
 
@@ -31,8 +32,13 @@ def main(argv=None) -> int:
     cases = sample_cases(args.scenario, args.num, seed=args.seed, car=car_preset(args.car))
     if args.no_moving:
         cases = [c.replace(moving_mask=c.moving_mask & False) for c in cases]
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    save_cases(args.out, cases)
+    try:
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        save_cases(args.out, cases)
+    except OSError as e:
+        print(f"error: {e}" if isinstance(e, WriteError) else f"error: cannot write {args.out}: {e.strerror or e}",
+              file=sys.stderr)
+        return 2
     jaxpark.load_cases(args.out)  # what we wrote must load
     print(f"wrote {len(cases)} {args.scenario} cases to {args.out}")
     return 0

@@ -108,6 +108,7 @@ def main(argv=None) -> int:
     names = [safe_name(c.name) for c in cases]
     if len(set(names)) != len(names):
         return _fail(f"{args.cases}: case names collide once made file names: {names}")
+    from jaxpark.fileio import WriteError, write_json
     from jaxpark.planners.dispatch import make_planner
 
     try:
@@ -130,7 +131,10 @@ def main(argv=None) -> int:
     for case, fname in tqdm(list(zip(cases, names)), desc=f"{args.method}", unit="case", file=sys.stderr,
                             disable=args.no_progress):
         traj = next(trajectories)
-        traj.save_csv(os.path.join(args.out, fname + ".csv"))
+        try:
+            traj.save_csv(os.path.join(args.out, fname + ".csv"))
+        except WriteError as e:
+            return _fail(str(e))
         records[case.name] = dict(case_record(case, traj), csv=fname + ".csv")
 
     n = len(records)
@@ -143,9 +147,10 @@ def main(argv=None) -> int:
         "max_time_s": times[-1], "cases_file": os.path.abspath(args.cases),
         "policy": os.path.abspath(args.policy) if args.policy else None, "config": planner.config,
     }
-    with open(os.path.join(args.out, "summary.json"), "w", encoding="utf-8") as f:
-        json.dump(_jsonable(summary), f, indent=1)
-        f.write("\n")
+    try:
+        write_json(os.path.join(args.out, "summary.json"), _jsonable(summary))
+    except WriteError as e:
+        return _fail(str(e))
     print(f"{args.method}: {n} cases, strict {summary['strict_success']:.0%}, loose {summary['loose_success']:.0%}, "
           f"collisions {summary['collision_rate']:.0%}, median {summary['median_time_s'] * 1e3:.1f} ms "
           f"-> {os.path.join(args.out, 'summary.json')}")

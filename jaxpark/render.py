@@ -56,6 +56,7 @@ from matplotlib.patches import FancyArrow, Patch, Polygon, Rectangle  # noqa: E4
 from matplotlib.ticker import EngFormatter  # noqa: E402
 
 from jaxpark.cases import Case, CaseError, load_cases  # noqa: E402
+from jaxpark.fileio import WriteError, atomic_write  # noqa: E402
 from jaxpark.trajectory import (Trajectory, TrajectoryCheck, check_trajectory, moving_obstacle_track,  # noqa: E402
                                 path_stats)
 
@@ -341,9 +342,7 @@ def render_cases(cases: Sequence[Case], trajectories: Sequence[Trajectory | None
         fig.suptitle(suptitle, fontsize=11)
     fig.tight_layout(rect=(0, 0.05 if nrows == 1 else 0.035, 1, 0.96 if suptitle else 1))
     out = os.fspath(out)
-    _ensure_dir(out)
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
+    _save_figure(fig, out, dpi)
     return out
 
 
@@ -405,9 +404,19 @@ def animate(case: Case, trajectory: Trajectory | None, out_gif: str | os.PathLik
         return artists
 
     anim = animation.FuncAnimation(fig, update, frames=frames, blit=False)
+    out_gif = os.fspath(out_gif)
     _ensure_dir(out_gif)
-    anim.save(out_gif, writer=animation.PillowWriter(fps=fps), dpi=dpi)
-    plt.close(fig)
+    # PillowWriter writes to a path: a temporary one beside the target, renamed when complete.
+    tmp = os.path.join(os.path.dirname(os.path.abspath(out_gif)), f".{os.path.basename(out_gif)}.tmp.gif")
+    try:
+        anim.save(tmp, writer=animation.PillowWriter(fps=fps), dpi=dpi)
+        os.replace(tmp, out_gif)
+    except OSError as e:
+        raise WriteError(f"cannot write {out_gif}: {e.strerror or e}") from None
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.unlink(tmp)
     return out_gif
 
 
@@ -545,9 +554,7 @@ def plot_learning_curves(metrics_jsonl_paths: Sequence[str | os.PathLike] | str,
         warnings.warn(f"no known metric found in {paths}; keys seen: {sorted({k for r in runs for rec in r for k in rec})[:20]}")
     fig.tight_layout()
     out_png = os.fspath(out_png)
-    _ensure_dir(out_png)
-    fig.savefig(out_png, dpi=dpi)
-    plt.close(fig)
+    _save_figure(fig, out_png, dpi)
     return out_png
 
 
@@ -617,6 +624,17 @@ def _trajectories_from(path: str, cases: Sequence[Case]) -> tuple[list[Trajector
 def _ensure_dir(path: str) -> None:
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
+
+
+def _save_figure(fig, out: str, dpi: int) -> None:
+    """Saves ``fig`` to ``out`` atomically (the format from the extension) and closes it."""
+    _ensure_dir(out)
+    fmt = os.path.splitext(out)[1].lstrip(".").lower() or "png"
+    try:
+        with atomic_write(out, "wb") as f:
+            fig.savefig(f, dpi=dpi, format=fmt)
+    finally:
+        plt.close(fig)
 
 
 def _select(cases: list[Case], names: Sequence[str] | None, max_cases: int, path: str) -> list[Case]:

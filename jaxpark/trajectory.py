@@ -21,6 +21,7 @@ import numpy as np
 
 from jaxpark import geometry
 from jaxpark.cases import Case
+from jaxpark.fileio import atomic_write
 from jaxpark.pedestrians import move_obstacles
 
 COLUMNS = ("t", "x", "y", "yaw", "v", "steer")
@@ -60,7 +61,7 @@ class Trajectory:
 
     def save_csv(self, path: str | os.PathLike) -> None:
         """Writes ``t,x,y,yaw,v,steer`` rows (TPCAP-style columns)."""
-        with open(path, "w", newline="", encoding="utf-8") as f:
+        with atomic_write(path) as f:
             writer = csv.writer(f)
             writer.writerow(COLUMNS)
             for row in zip(*(getattr(self, n) for n in COLUMNS)):
@@ -72,7 +73,7 @@ class Trajectory:
                 **{n: getattr(self, n).tolist() for n in COLUMNS}}
 
     def save_json(self, path: str | os.PathLike) -> None:
-        with open(path, "w", encoding="utf-8") as f:
+        with atomic_write(path) as f:
             json.dump(self.to_json(), f)
 
     @classmethod
