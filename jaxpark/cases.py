@@ -275,8 +275,14 @@ def load_cases(path: str | os.PathLike, max_obstacles: int = MAX_OBSTACLES, max_
             data = json.load(f)
     except FileNotFoundError:
         raise CaseError(f"{path}: no such case file") from None
+    except IsADirectoryError:
+        raise CaseError(f"{path}: is a directory, not a case file") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise CaseError(f"{path}: not valid UTF-8 JSON: {e}") from None
+    except RecursionError:
+        raise CaseError(f"{path}: not a case file: JSON nested too deeply") from None
+    except OSError as e:
+        raise CaseError(f"{path}: cannot read the case file: {e.strerror or e}") from None
     if not isinstance(data, dict):
         raise CaseError(f"{path}: field 'format': the file must hold a JSON object with 'format' and 'cases'")
     if data.get("format") != FORMAT:
