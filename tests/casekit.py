@@ -3,6 +3,9 @@
 import copy
 import json
 import math
+import os
+import sys
+import types
 
 import numpy as np
 
@@ -86,3 +89,31 @@ def collides_at_full_throttle(env, case, steps: int = 60) -> bool:
         if bool(s.done):
             break
     return bool(s.info["collision"])
+
+
+class StandInPolicy:
+    """What ``jaxpark.policies.load_policy`` returns, as far as evaluate, plan, render and Table II
+    use it, for tests that need no trained policy: ``act`` is a small function of the observation
+    (elementwise only, so it gives the same numbers for one case or a batch)."""
+
+    def __init__(self, path, env_config, act, method="sac", action_repeat=2):
+        self.path, self.env_config, self._act = os.fspath(path), env_config, act
+        self.method, self.action_repeat = method, action_repeat
+
+    def act(self, obs):
+        return self._act(obs)
+
+    def with_env(self, overrides):
+        assert not overrides
+        return self
+
+    def env_params(self):
+        return jaxpark.make_params(self.env_config)
+
+
+def install_stand_in_policies(monkeypatch, load_policy) -> None:
+    """Puts a stand-in ``jaxpark.policies`` module whose ``load_policy`` is ``load_policy`` in
+    ``sys.modules``, where every command (through ``importlib``) finds it."""
+    module = types.ModuleType("jaxpark.policies")
+    module.load_policy = load_policy
+    monkeypatch.setitem(sys.modules, "jaxpark.policies", module)

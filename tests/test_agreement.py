@@ -9,9 +9,6 @@ changes what it does.
 """
 
 import json
-import os
-import sys
-import types
 
 import jax.numpy as jnp
 import numpy as np
@@ -20,42 +17,29 @@ import pytest
 import jaxpark
 from jaxpark import evaluate, plan
 
+import casekit
+
 SEED = 12345          # the default --seed of both commands
 
 
-class StandInPolicy:
-    """What ``jaxpark.policies.load_policy`` returns, as far as evaluate and plan use it."""
+def _act(obs):
+    """Steers and brakes on the LiDAR rays, so a wrong noise key changes what it does."""
+    rays, target = obs[9:17], obs[0:2]
+    steer = jnp.tanh(6.0 * (rays[1] - rays[7]) + 2.0 * (rays[2] - rays[6]) + 1.5 * target[1])
+    throttle = jnp.tanh(1.5 + 4.0 * (rays[1] - rays[7]) - 2.0 * obs[4])
+    return jnp.stack([steer, throttle])
 
-    method = "sac"
-    action_repeat = 2
 
-    def __init__(self, path):
-        self.path = os.fspath(path)
-        self.env_config = jaxpark.EnvConfig(scenario="perpendicular", n_rays=8, grid_size=2, lidar_noise=0.3,
-                                            max_steps=60)
-
-    def act(self, obs):
-        # elementwise only: the same numbers whether one case or a batch of them is driven
-        rays, target = obs[9:17], obs[0:2]
-        steer = jnp.tanh(6.0 * (rays[1] - rays[7]) + 2.0 * (rays[2] - rays[6]) + 1.5 * target[1])
-        throttle = jnp.tanh(1.5 + 4.0 * (rays[1] - rays[7]) - 2.0 * obs[4])
-        return jnp.stack([steer, throttle])
-
-    def with_env(self, overrides):
-        assert not overrides
-        return self
-
-    def env_params(self):
-        return jaxpark.make_params(self.env_config)
+def StandInPolicy(path):
+    config = jaxpark.EnvConfig(scenario="perpendicular", n_rays=8, grid_size=2, lidar_noise=0.3, max_steps=60)
+    return casekit.StandInPolicy(path, config, _act)
 
 
 @pytest.fixture
 def stand_in(tmp_path, monkeypatch):
     directory = tmp_path / "policy"
     directory.mkdir()
-    module = types.ModuleType("jaxpark.policies")
-    module.load_policy = lambda d: StandInPolicy(d)
-    monkeypatch.setitem(sys.modules, "jaxpark.policies", module)
+    casekit.install_stand_in_policies(monkeypatch, StandInPolicy)
     return directory
 
 

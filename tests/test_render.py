@@ -10,8 +10,6 @@ short rollout of a constant policy (cheap sensors), hand-made trajectories, a ha
 
 import json
 import math
-import sys
-import types
 
 import jax.numpy as jnp
 import matplotlib.pyplot as plt
@@ -464,37 +462,20 @@ def test_bad_arguments(lot, tmp_path):
     assert not (tmp_path / "x.png").exists()
 
 
-class _StandInPolicy:
-    """What ``jaxpark.policies.load_policy`` returns, as far as the planner uses it: a small
-    deterministic function of a noisy observation (no trained policy has to load)."""
-
-    method = "sac"
-    action_repeat = 2
-
-    def __init__(self, path):
-        self.path = str(path)
-        self.env_config = jaxpark.EnvConfig(n_rays=8, grid_size=2, lidar_noise=0.2, max_steps=25)
-
-    def act(self, obs):
-        return jnp.stack([jnp.tanh(5.0 * (obs[10] - obs[16])), jnp.tanh(1.0 + 3.0 * (obs[9] - obs[13]))])
-
-    def with_env(self, overrides):
-        assert not overrides
-        return self
-
-    def env_params(self):
-        return jaxpark.make_params(self.env_config)
+def _stand_in_policy(path):
+    """A small deterministic function of a noisy observation (no trained policy has to load)."""
+    config = jaxpark.EnvConfig(n_rays=8, grid_size=2, lidar_noise=0.2, max_steps=25)
+    act = lambda obs: jnp.stack([jnp.tanh(5.0 * (obs[10] - obs[16])), jnp.tanh(1.0 + 3.0 * (obs[9] - obs[13]))])
+    return casekit.StandInPolicy(path, config, act)
 
 
 @pytest.fixture
 def policy_dir(tmp_path, monkeypatch):
-    """A policy directory whose policy is :class:`_StandInPolicy` (a stand-in ``jaxpark.policies``
+    """A policy directory whose policy is :func:`_stand_in_policy` (a stand-in ``jaxpark.policies``
     module in ``sys.modules``, where the planner interface finds it)."""
     directory = tmp_path / "policy"
     directory.mkdir()
-    module = types.ModuleType("jaxpark.policies")
-    module.load_policy = lambda d: _StandInPolicy(d)
-    monkeypatch.setitem(sys.modules, "jaxpark.policies", module)
+    casekit.install_stand_in_policies(monkeypatch, _stand_in_policy)
     return directory
 
 
@@ -599,9 +580,8 @@ def test_cli_planning_errors_are_one_line(lot, tmp_path, capsys, monkeypatch):
         err = capsys.readouterr().err
         assert err.strip() == f"error: {message}" and err.count("\n") == 1, err
 
-    module = types.ModuleType("jaxpark.policies")       # a stand-in whose every policy fails to load
-    module.load_policy = lambda d: (_ for _ in ()).throw(ValueError("policy.json: not a policy"))
-    monkeypatch.setitem(sys.modules, "jaxpark.policies", module)
+    # a stand-in whose every policy fails to load
+    casekit.install_stand_in_policies(monkeypatch, lambda d: (_ for _ in ()).throw(ValueError("policy.json: not a policy")))
     missing = tmp_path / "no-such-policy"
     error(["--method", "sac", "--policy", str(missing)], f"no policy directory {str(missing)!r}")
     error(["--method", "dqn", "--policy", str(tmp_path)], f"cannot load the policy in {tmp_path}: policy.json: not a policy")
