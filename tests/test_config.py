@@ -4,7 +4,7 @@ import dataclasses
 
 import pytest
 
-from jaxpark.config import ConfigError, apply_overrides, from_dict, load_config, to_dict
+from jaxpark.config import ConfigError, apply_overrides, describe, format_keys, from_dict, load_config, to_dict
 from jaxpark.env import EnvConfig, RewardConfig
 
 
@@ -132,3 +132,58 @@ def test_file_errors_name_the_file_and_key(tmp_path):
 def test_from_dict_refuses_unknown_keys():
     with pytest.raises(ConfigError, match="bogus"):
         from_dict(RewardConfig, {"bogus": 1.0})
+
+
+# --- base: files ---------------------------------------------------------------------------------
+
+def test_base_files_deep_merge_relative_and_recursive(tmp_path):
+    (tmp_path / "sub").mkdir()
+    _yaml(tmp_path, "seed: 1\ntag: root\nenv:\n  n_rays: 32\n  reward:\n    success: 5\nagent:\n  lr: 0.5\n", "root.yaml")
+    _yaml(tmp_path, "base: ../root.yaml\nseed: 2\nenv:\n  reward:\n    time: 0.5\n", "sub/mid.yaml")
+    p = _yaml(tmp_path, "base: mid.yaml\nenv:\n  scenario: mixed\nagent:\n  layers: [8]\n", "sub/leaf.yaml")
+    cfg = load_config(Outer, p, ["env.reward.collision=3"])
+    assert cfg.seed == 2 and cfg.tag == "root"                       # the nearer file wins
+    assert cfg.env.n_rays == 32 and cfg.env.scenario == "mixed"       # nested mappings merge key by key
+    assert cfg.env.reward == RewardConfig(success=5.0, time=0.5, collision=3.0)
+    assert cfg.agent == Inner(lr=0.5, layers=(8,))
+
+
+def test_base_errors_name_the_file(tmp_path):
+    p = _yaml(tmp_path, "base: nowhere.yaml\nseed: 1\n", "orphan.yaml")
+    with pytest.raises(ConfigError, match="orphan.yaml.*nowhere.yaml"):
+        load_config(Outer, p)
+    _yaml(tmp_path, "base: b.yaml\n", "a.yaml")
+    _yaml(tmp_path, "base: a.yaml\n", "b.yaml")
+    with pytest.raises(ConfigError, match="a.yaml.*cycle"):
+        load_config(Outer, tmp_path / "a.yaml")
+    p = _yaml(tmp_path, "base: self.yaml\n", "self.yaml")
+    with pytest.raises(ConfigError, match="self.yaml.*cycle"):
+        load_config(Outer, p)
+    p = _yaml(tmp_path, "base: [a.yaml]\n", "listbase.yaml")
+    with pytest.raises(ConfigError, match="listbase.yaml.*base"):
+        load_config(Outer, p)
+    _yaml(tmp_path, "seed: [1\n", "broken_base.yaml")
+    p = _yaml(tmp_path, "base: broken_base.yaml\n", "child.yaml")
+    with pytest.raises(ConfigError, match="broken_base.yaml"):
+        load_config(Outer, p)
+
+
+# --- self-documenting keys -----------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class Documented:
+    alpha: float = 0.5          # the first key
+    beta: int = 3               # the second key, whose comment
+                                # goes on below it
+    gamma: str = "x"
+    inner: Inner | None = None  # an optional section
+
+
+def test_describe_reads_the_field_comments():
+    rows = {k: (d, c) for k, d, c in describe(Documented)}
+    assert rows["alpha"] == (0.5, "the first key")
+    assert rows["beta"] == (3, "the second key, whose comment goes on below it")
+    assert rows["gamma"] == ("x", "")
+    assert rows["inner.lr"] == (3e-4, "") and "inner.layers" in rows
+    text = format_keys(Documented)
+    assert "  beta = 3" in text and "the second key, whose comment goes on below it" in text
