@@ -52,15 +52,16 @@ def train_one(config_path: str, steps: int, minutes: float | None, out: str) -> 
     import jax
 
     from jaxpark.agents import TrainConfig
-    from jaxpark.agents.sac import make_trainer
+    from jaxpark.agents.demos import plan_demos
+    from jaxpark.agents.trainer import make_trainer
     from jaxpark.checkpoint import export_policy
     from jaxpark.config import load_config, to_dict
 
     cfg = load_config(TrainConfig, config_path, [f"total_steps={steps}"])
     start = time.perf_counter()
     trainer = make_trainer(cfg)
-    ts = trainer.init(jax.random.PRNGKey(cfg.seed))   # plans the demonstrations when the config has them
-    if trainer.pretrain is not None and cfg.demos.pretrain_steps > 0:
+    ts = trainer.init(jax.random.PRNGKey(cfg.seed), plan_demos(cfg)[0] if cfg.demos.enabled else None)
+    if ts.demos is not None and cfg.demos.pretrain_steps > 0:
         ts, _ = trainer.pretrain(ts, cfg.demos.pretrain_steps)
     while int(ts.step) < cfg.total_steps:
         if minutes is not None and time.perf_counter() - start > 60 * minutes:
@@ -68,7 +69,7 @@ def train_one(config_path: str, steps: int, minutes: float | None, out: str) -> 
         ts, _ = trainer.train_chunk(ts, trainer.iters_per_chunk)
         print(f"  {cfg.algo}: step {int(ts.step)} level {float(ts.level):.2f} wall {time.perf_counter() - start:.0f}s",
               flush=True)
-    jax.block_until_ready(ts.params)
+    jax.block_until_ready(ts.agent)
     info = {"step": int(ts.step), "wall_s": round(time.perf_counter() - start, 1)}
     path = export_policy(os.path.join(out, f"{cfg.algo}_{cfg.env.scenario}", "policy"), cfg.algo, to_dict(cfg),
                          trainer.algo.export(ts.agent), info)

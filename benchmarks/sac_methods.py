@@ -21,8 +21,10 @@ import time
 import jax
 
 from jaxpark.agents import TrainConfig
-from jaxpark.agents.sac import make_eval, make_trainer
+from jaxpark.agents.demos import plan_demos
+from jaxpark.agents.trainer import make_trainer
 from jaxpark.config import apply_overrides, load_config
+from jaxpark.decisions import evaluate_fresh
 
 NO_DEMOS = ["demos.enabled=false", "learning_starts=10000"]
 METHODS = {
@@ -50,8 +52,8 @@ METHODS = {
 def run(cfg: TrainConfig, seconds: float, episodes: int, seed: int = 0) -> dict:
     start = time.perf_counter()
     trainer = make_trainer(cfg)
-    ts = trainer.init(jax.random.PRNGKey(cfg.seed))
-    if trainer.pretrain is not None and cfg.demos.pretrain_steps > 0:
+    ts = trainer.init(jax.random.PRNGKey(cfg.seed), plan_demos(cfg)[0] if cfg.demos.enabled else None)
+    if ts.demos is not None and cfg.demos.pretrain_steps > 0:
         ts, _ = trainer.pretrain(ts, cfg.demos.pretrain_steps)
     ts, _ = trainer.train_chunk(ts, trainer.iters_per_chunk)
     jax.block_until_ready(ts)
@@ -62,10 +64,10 @@ def run(cfg: TrainConfig, seconds: float, episodes: int, seed: int = 0) -> dict:
         stats = {k: float(v) for k, v in ts.stats.items()}
         history.append({"step": int(ts.step), "wall_s": round(time.perf_counter() - start, 1), "level": float(ts.level),
                         "train_success": stats["success"] / max(stats["episodes"], 1),
-                        "alpha": float(metrics["alpha"])})
+                        "alpha": float(metrics.get("alpha", float("nan")))})
         print(f"  {history[-1]}", flush=True)
     train_s = time.perf_counter() - start
-    evaluate = make_eval(cfg, trainer.algo, trainer.params, episodes)
+    evaluate = evaluate_fresh(trainer.params, trainer.algo.policy, cfg.action_repeat, episodes)
     result = {k: float(v) for k, v in evaluate(trainer.algo.export(ts.agent), jax.random.PRNGKey(10_000 + seed)).items()}
     return {"env_steps": int(ts.step), "train_s": round(train_s, 1), "compile_s": round(compile_s, 1),
             "level": float(ts.level), "eval": result, "history": history}

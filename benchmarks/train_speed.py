@@ -21,7 +21,8 @@ import time
 import jax
 
 from jaxpark.agents import TrainConfig, steps_per_iteration
-from jaxpark.agents.sac import make_trainer
+from jaxpark.agents.demos import plan_demos
+from jaxpark.agents.trainer import make_trainer
 from jaxpark.config import load_config
 
 DEFAULT = "configs/sac_perpendicular.yaml,configs/sac_parallel.yaml,configs/sac_mixed.yaml"
@@ -29,9 +30,10 @@ DEFAULT = "configs/sac_perpendicular.yaml,configs/sac_parallel.yaml,configs/sac_
 
 def measure(path: str, chunks: int, overrides=()) -> dict:
     cfg = load_config(TrainConfig, path, overrides)
+    demos = plan_demos(cfg)[0] if cfg.demos.enabled else None   # not timed: planning is not training
     t = time.perf_counter()
     trainer = make_trainer(cfg)
-    ts = trainer.init(jax.random.PRNGKey(0))
+    ts = trainer.init(jax.random.PRNGKey(0), demos)
     ts = jax.block_until_ready(ts)
     init_s = time.perf_counter() - t
     # First chunk past learning_starts: compile + run. Jump the counter so updates really run.

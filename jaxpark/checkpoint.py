@@ -1,8 +1,8 @@
 """Checkpoints of whole training states (orbax) and small policy exports (actor + config).
 
 - :class:`Checkpointer`: ``save(step, state)`` / ``restore(like, step=None)`` of any pytree (the
-  whole :class:`~jaxpark.agents.sac.TrainingState`: networks, optimisers, log alpha, the lots,
-  the replay buffer, counters, PRNG key), keeping the last ``keep`` checkpoints.
+  whole :class:`~jaxpark.agents.trainer.TrainingState`: the agent's networks and optimisers, the
+  lots, the replay buffer, counters, PRNG key, demonstrations), keeping the last ``keep`` checkpoints.
 - :func:`export_policy` / :func:`read_policy`: a policy directory with ``policy.json`` (format,
   method, the training config including the env config) and ``params.msgpack`` (only the
   actor's parameters), a few hundred kB: what ``evaluate`` and ``plan`` need.

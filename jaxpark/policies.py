@@ -6,8 +6,9 @@
 >>> policy.action_repeat                    # hold each action this many env steps (1: every step)
 
 A policy directory is written by ``python -m jaxpark.train`` (``OUT/policy``, see
-:func:`jaxpark.checkpoint.export_policy`); its ``method`` names the algorithm in the registry of
-:mod:`jaxpark.agents`, which rebuilds the network from the stored training config.
+:func:`jaxpark.checkpoint.export_policy`): ``policy.json`` holds the training config (the nested
+:class:`~jaxpark.agents.config.TrainConfig`), from which the algorithm's registry entry
+(:func:`jaxpark.agents.core.make_algorithm`) rebuilds the network that ``params.msgpack`` fills.
 """
 
 from __future__ import annotations
@@ -78,21 +79,21 @@ class LoadedPolicy:
 
 def load_policy(directory: str | os.PathLike) -> LoadedPolicy:
     """Loads ``directory`` (``policy.json`` + ``params.msgpack``); a clear ``ValueError`` if it is not a policy."""
-    from jaxpark.agents import TrainConfig, get_algorithm
+    from jaxpark.agents import TrainConfig, make_algorithm
 
     directory = os.fspath(directory)
     meta, blob = read_policy(directory)
     try:
         config = from_dict(TrainConfig, meta["config"], f"{directory}/policy.json config")
-    except (ConfigError, KeyError, TypeError) as e:
+        algo = make_algorithm(config)
+    except (ConfigError, KeyError, TypeError, ValueError) as e:
         raise ValueError(f"{directory}: policy config unreadable: {e}") from None
     method = meta.get("method", config.algo)
-    algo = get_algorithm(config.algo)
-    template = algo.export(algo.init(config, jax.random.PRNGKey(0), make_params(config.env).obs_dim, 2))
+    template = jax.eval_shape(lambda: algo.export(algo.init(jax.random.PRNGKey(0), make_params(config.env).obs_dim)))
     try:
         params = serialization.from_bytes(template, blob)
     except Exception as e:  # noqa: BLE001 - msgpack/flax raise various types
         raise ValueError(f"{directory}/params.msgpack does not match the network in policy.json: {e}") from None
     params = jax.tree_util.tree_map(jnp.asarray, params)
     return LoadedPolicy(method=method, env_config=config.env, train_config=config, params=params, path=directory,
-                        _act=algo.policy(config))
+                        _act=algo.policy)

@@ -187,3 +187,26 @@ def test_describe_reads_the_field_comments():
     assert rows["inner.lr"] == (3e-4, "") and "inner.layers" in rows
     text = format_keys(Documented)
     assert "  beta = 3" in text and "the second key, whose comment goes on below it" in text
+
+
+def test_every_training_key_documents_itself():
+    """Every key of the training stack's own groups has a comment (what --help prints)."""
+    from jaxpark.agents.config import TrainConfig
+    rows = describe(TrainConfig)
+    assert {k.split(".")[0] for k, _, _ in rows} >= {"env", "sac", "dqn", "demos", "curriculum", "algo"}
+    missing = [k for k, _, c in rows if not c and not k.startswith("env.")]
+    assert not missing, missing
+
+
+def test_algorithm_groups_and_to_dict():
+    from jaxpark.agents.config import DQNConfig, SACConfig, TrainConfig
+    sac, dqn = TrainConfig(), TrainConfig(algo="ddqn")
+    assert sac.sac == SACConfig() and sac.dqn is None and dqn.dqn == DQNConfig() and dqn.sac is None
+    assert "dqn" not in to_dict(sac) and "sac" not in to_dict(dqn)
+    assert from_dict(TrainConfig, to_dict(dqn)) == dqn
+    cfg = apply_overrides(TrainConfig(algo="dqn"), ["dqn.lr=0.1"])
+    assert cfg.dqn.lr == 0.1
+    with pytest.raises(ConfigError, match="--set dqn.lr.*dqn group in a config of algo 'sac'"):
+        apply_overrides(TrainConfig(), ["dqn.lr=0.1"])
+    with pytest.raises(ConfigError, match="sac group in a config of algo 'dqn'"):
+        from_dict(TrainConfig, {"algo": "dqn", "sac": {"tau": 0.1}})

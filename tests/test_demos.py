@@ -11,9 +11,12 @@ import numpy as np
 import pytest
 
 import jaxpark
-from jaxpark.agents import CurriculumConfig, DemoConfig, DQNConfig, TrainConfig
+from jaxpark.agents import CurriculumConfig, DemoConfig, DQNConfig, SACConfig, TrainConfig
+from jaxpark.agents import curriculum
 from jaxpark.agents import demos as dm
 from jaxpark.agents import dqn, sac
+from jaxpark.agents import trainer as tr
+from jaxpark.autoreset import autoreset_step
 from jaxpark.env import EnvConfig, make_params
 from jaxpark.planners.hybrid_astar import HybridAStarConfig, plan
 from jaxpark.vehicle import VehicleState, bicycle_step
@@ -84,6 +87,18 @@ def built():
     return dm.build_demos(PARAMS, DEMOS)
 
 
+def test_demonstrations_are_planned_under_a_node_budget():
+    """No clock limits the demonstration planner: only the node budget, so the same config plans
+    the same references on any machine (here: twice in a row, bit for bit)."""
+    planner = dm.planner_config(dataclasses.replace(DEMOS, max_expansions=5000, curvature_scale=0.8))
+    assert planner.time_limit_s == 0.0 and planner.max_expansions == 5000 and planner.curvature_scale == 0.8
+    first = dm.plan_references(PARAMS, 2, seed=7, planner=planner)
+    again = dm.plan_references(PARAMS, 2, seed=7, planner=planner)
+    for a, b in zip(first[:3], again[:3]):
+        assert all(jax.tree_util.tree_leaves(jax.tree_util.tree_map(np.array_equal, a, b)))
+    assert first[3]["planned"] == 2
+
+
 def test_tracked_hybrid_astar_plans_park_in_the_env(built):
     demos, stats = built
     assert stats["planned"] == stats["parked"] == DEMOS.n_lots
@@ -105,10 +120,10 @@ def test_tracker_stays_on_the_planned_path(repeat, tolerance):
     worst at a gear change (measured 4-13 cm there, 1-3 cm elsewhere), where a held throttle
     cannot stop exactly on the cusp."""
     case = jaxpark.make("perpendicular", n_rays=8, grid_size=1).sample_lot(jax.random.PRNGKey(3))
-    traj = plan(case, HybridAStarConfig(curvature_scale=0.9))
+    traj = plan(case, dm.planner_config())
     assert traj.success
     ref = jnp.asarray(np.stack([traj.x, traj.y, traj.yaw, traj.steer], 1), jnp.float32)
-    rows, success = dm.track(PARAMS, case, ref, len(traj), jax.random.PRNGKey(0), len(traj) // repeat + 10,
+    rows, success = dm.track(PARAMS, case, ref, len(traj), jax.random.PRNGKey(0), repeat * (len(traj) // repeat + 10),
                              repeat=repeat)
     assert bool(success)
     n = int(jnp.sum(rows["valid"]))
@@ -150,13 +165,14 @@ def test_mixed_batch_and_bc_weight(built):
     example = jax.tree_util.tree_map(lambda a: a[0], demos.buffer.data)
     buffer = rb.add(rb.init(example, 64), jax.tree_util.tree_map(lambda a: a[:10], demos.buffer.data))
     cfg = dataclasses.replace(TINY, demos=dataclasses.replace(DEMOS, bc_weight=2.0, bc_weight_end=0.0, bc_decay_steps=100))
-    batch = sac._mixed_batch(cfg, buffer, demos, jax.random.PRNGKey(0), jnp.asarray(50))
-    assert batch["obs"].shape == (16, PARAMS.obs_dim) and int(jnp.sum(batch["demo"])) == sac.demo_rows(cfg) == 4
+    batch = tr.mixed_batch(cfg, buffer, demos, jax.random.PRNGKey(0), jnp.asarray(50))
+    assert batch["obs"].shape == (16, PARAMS.obs_dim) and int(jnp.sum(batch["demo"])) == tr.demo_rows(cfg) == 4
+    assert bool(jnp.all(batch["demo"][-4:])) and not bool(jnp.any(batch["demo"][:-4]))
     assert float(batch["bc_weight"]) == pytest.approx(1.0)
-    assert float(sac.bc_weight(cfg, jnp.asarray(500))) == pytest.approx(0.0)
+    assert float(tr.bc_weight(cfg, jnp.asarray(500))) == pytest.approx(0.0)
     # n-step replay rows: the demonstration rows stay one-step (discount gamma).
     n_cfg = dataclasses.replace(cfg, n_step=3, num_envs=2)
-    n_batch = sac._mixed_batch(n_cfg, buffer, demos, jax.random.PRNGKey(0), jnp.asarray(50))
+    n_batch = tr.mixed_batch(n_cfg, buffer, demos, jax.random.PRNGKey(0), jnp.asarray(50))
     demo = np.asarray(n_batch["demo"])
     np.testing.assert_allclose(np.asarray(n_batch["discount"])[demo], cfg.gamma)
     assert "discount" not in batch
@@ -164,19 +180,18 @@ def test_mixed_batch_and_bc_weight(built):
 
 def test_sac_bc_term_by_hand():
     d = PARAMS.obs_dim
-    agent = sac.sac_init(TINY, jax.random.PRNGKey(1), d)
+    agent = sac.make_sac(TINY).init(jax.random.PRNGKey(1), d).replace(log_alpha=jnp.log(0.1))
     k = jax.random.split(jax.random.PRNGKey(2), 3)
     batch = {"obs": jax.random.normal(k[0], (4, d)), "action": jax.random.uniform(k[1], (4, 2), minval=-1, maxval=1),
              "reward": jnp.ones(4), "next_obs": jax.random.normal(k[2], (4, d)), "terminated": jnp.zeros(4, bool),
              "valid": jnp.ones(4, bool)}
     demo = {**batch, "demo": jnp.array([False, False, True, True]), "bc_weight": jnp.asarray(3.0)}
     key = jax.random.PRNGKey(5)
-    plain = sac.sac_losses(TINY, agent["params"], agent["target_params"], jnp.log(0.1), batch, key)[1](agent["params"]["actor"])[0]
-    with_bc = sac.sac_losses(TINY, agent["params"], agent["target_params"], jnp.log(0.1), demo, key)[1](agent["params"]["actor"])[0]
-    actor, _ = sac._nets(TINY)
-    mean = jnp.tanh(actor.apply(agent["params"]["actor"], batch["obs"])[0])
+    actor_loss = jax.jit(lambda b: sac.losses(TINY, agent, b, key)[1](agent.actor)[0])
+    actor, _ = sac.networks(TINY)
+    mean = jnp.tanh(actor.apply(agent.actor, batch["obs"])[0])
     bc = jnp.mean(jnp.sum((mean[2:] - batch["action"][2:]) ** 2, axis=-1))
-    np.testing.assert_allclose(with_bc, plain + 3.0 * bc, rtol=1e-5)
+    np.testing.assert_allclose(actor_loss(demo), actor_loss(batch) + 3.0 * bc, rtol=1e-5)
 
 
 def test_margin_loss_by_hand():
@@ -186,26 +201,30 @@ def test_margin_loss_by_hand():
 
 
 def test_dqn_demo_actions_snap_to_the_grid():
-    cfg = dataclasses.replace(TINY, algo="dqn", dqn=DQNConfig())
-    quantize, store = dqn.demo_actions(cfg)
+    quantize, store = dqn.demo_actions(DQNConfig())
     a = jnp.array([[0.3, 0.6], [-0.9, -0.2]])
     np.testing.assert_allclose(quantize(a), [[0.5, 1.0], [-1.0, 0.0]])
     np.testing.assert_array_equal(store(quantize(a)), store(a))
 
 
 @pytest.mark.parametrize("algo", ["sac", "dqn"])
-def test_pretraining_imitates_and_training_runs(algo):
-    cfg = dataclasses.replace(TINY, algo=algo, demos=dataclasses.replace(DEMOS, pretrain_steps=300, bc_weight=5.0),
-                              dqn=dataclasses.replace(DQNConfig(), lr=3e-3), actor_lr=3e-3)
-    trainer = sac.make_trainer(cfg, donate=False)
-    ts = trainer.init(jax.random.PRNGKey(0))
-    demos = ts.demos
-    policy = trainer.algo.policy(cfg)
+def test_pretraining_imitates_and_training_runs(algo, built):
+    demos_cfg = dataclasses.replace(DEMOS, pretrain_steps=300, bc_weight=5.0)
+    if algo == "sac":
+        cfg = dataclasses.replace(TINY, demos=demos_cfg, sac=SACConfig(actor_lr=3e-3))
+    else:
+        cfg = dataclasses.replace(TINY, algo="dqn", sac=None, demos=demos_cfg, dqn=DQNConfig(lr=3e-3))
+    trainer = tr.make_trainer(cfg, donate=False)
+    with pytest.raises(ValueError, match="demonstrations"):
+        trainer.init(jax.random.PRNGKey(0))                  # demos enabled: the trainer needs them
+    demos, _ = dm.plan_demos(cfg) if algo == "dqn" else built   # DQN's are tracked on its grid
+    ts = trainer.init(jax.random.PRNGKey(0), demos)
     obs = demos.buffer.data["obs"].astype(jnp.float32)
     target = demos.buffer.data["action"]
     if algo == "dqn":
+        assert target.dtype == jnp.int32                     # stored as grid indices
         target = dqn.index_to_action(cfg.dqn, target)
-    err = lambda ts: float(jnp.mean(jnp.abs(policy(trainer.algo.export(ts.agent), obs) - target)))
+    err = lambda ts: float(jnp.mean(jnp.abs(trainer.algo.policy(trainer.algo.export(ts.agent), obs) - target)))
     before = err(ts)
     ts, metrics = trainer.pretrain(ts, cfg.demos.pretrain_steps)
     assert err(ts) < 0.7 * before, (before, err(ts))
@@ -220,15 +239,16 @@ def test_curvature_scale_is_validated():
         plan(case, HybridAStarConfig(curvature_scale=1.5))
 
 
-def test_training_step_starts_from_demonstration_states(built):
-    """A lot that resets under the curriculum starts at a demonstration state, speed and steering
-    included (p_generator 0: always a curriculum start)."""
+def test_collection_restarts_from_demonstration_states(built):
+    """A lot that resets under the curriculum with demonstrations starts at a demonstration
+    state, speed and steering included (p_generator 0: always a curriculum start), tagged."""
     demos, _ = built
-    cfg = dataclasses.replace(TINY, curriculum=CurriculumConfig(p_generator_min=0.0, p_generator_max=0.0))
+    cur = CurriculumConfig(p_generator_min=0.0, p_generator_max=0.0)
     state = jaxpark.reset(PARAMS, jax.random.PRNGKey(0))
     state = state.replace(done=jnp.ones((), bool), case=jax.tree_util.tree_map(lambda a: a[0], demos.cases))
-    nxt, used = sac.training_step(PARAMS, cfg, state, jnp.zeros(2), jnp.asarray(0.0), demos)
-    assert bool(used) and not bool(nxt.done)
+    step = jax.jit(lambda s: autoreset_step(PARAMS, s, jnp.zeros(2), 1, curriculum.reset_fn(cur, 0.0, demos)))
+    nxt, tag = step(state)
+    assert bool(tag) and not bool(nxt.done)
     v = nxt.vehicle
     pose = np.array([v.x, v.y, v.yaw, v.v, v.steer])
     last = np.asarray(demos.first + demos.count - 1)

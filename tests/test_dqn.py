@@ -1,5 +1,6 @@
 """DQN / Double DQN: action grid, epsilon schedule, targets against hand computations, the
-termination/truncation split, and a tiny run of the shared trainer that compiles once."""
+termination/truncation split, a tiny run of the shared trainer that compiles once and exports,
+and a short run that must learn."""
 
 import dataclasses
 
@@ -8,16 +9,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpark.agents import CurriculumConfig, DQNConfig, TrainConfig, get_algorithm
+from jaxpark.agents import CurriculumConfig, DQNConfig, TrainConfig, make_algorithm
 from jaxpark.agents import dqn as D
+from jaxpark.agents import trainer as tr
 from jaxpark.env import EnvConfig
 
 GRID = DQNConfig()
-
-
-def _jit_update(algo):
-    """The algorithm's update, jitted with the (hashable, frozen) config static."""
-    return jax.jit(get_algorithm(algo).update, static_argnums=0)
 
 
 # --- action grid ---------------------------------------------------------------------------------
@@ -49,8 +46,7 @@ def test_custom_grid_and_bad_configs():
     grid = np.asarray(D.action_grid(cfg))
     assert grid.shape == (8, 2)
     np.testing.assert_array_equal(grid[6], [1.0, 0.5])
-    for bad in (DQNConfig(steer_bins=(-2.0, 0.0)), DQNConfig(eps_schedule="cosine"),
-                DQNConfig(target_update="soft"), DQNConfig(loss="l1"), DQNConfig(target_period=0)):
+    for bad in (DQNConfig(steer_bins=(-2.0, 0.0)), DQNConfig(steer_bins=()), DQNConfig(target_period=0)):
         with pytest.raises(ValueError):
             D.check_config(bad)
 
@@ -58,21 +54,13 @@ def test_custom_grid_and_bad_configs():
 # --- epsilon -------------------------------------------------------------------------------------
 
 def test_linear_epsilon():
-    cfg = DQNConfig(eps_start=1.0, eps_end=0.1, eps_decay_steps=1000, eps_schedule="linear")
+    cfg = DQNConfig(eps_start=1.0, eps_end=0.1, eps_decay_steps=1000)
     for steps, want in ((0, 1.0), (250, 0.775), (500, 0.55), (1000, 0.1), (5000, 0.1)):
         assert float(D.epsilon(cfg, steps)) == pytest.approx(want, abs=1e-6)
 
 
-def test_exponential_epsilon():
-    cfg = DQNConfig(eps_start=1.0, eps_end=0.05, eps_decay_steps=1000, eps_schedule="exponential")
-    assert float(D.epsilon(cfg, 0)) == pytest.approx(1.0)
-    assert float(D.epsilon(cfg, 500)) == pytest.approx(0.05 + 0.95 * 0.1, abs=1e-6)
-    assert float(D.epsilon(cfg, 1000)) == pytest.approx(0.05 + 0.95 * 0.01, abs=1e-6)
-    assert float(D.epsilon(cfg, 10 ** 7)) == pytest.approx(0.05 + 0.95 * 0.01, abs=1e-6)
-
-
 def test_env_steps_from_gradient_counter():
-    cfg = TrainConfig(num_envs=32, updates_per_step=4)
+    cfg = TrainConfig(algo="dqn", num_envs=32, updates_per_step=4)
     # 4 gradient steps per collection step of 32 env steps
     assert int(D.learning_env_steps(cfg, jnp.int32(0))) == 0
     assert int(D.learning_env_steps(cfg, jnp.int32(3))) == 0
@@ -123,86 +111,69 @@ def _batch(obs_dim, key, valid=(True, True, True)):
 @pytest.mark.parametrize("algo", ["dqn", "ddqn"])
 def test_update_uses_the_right_target(algo):
     cfg = _tiny_config(algo)
-    algorithm = get_algorithm(algo)
-    agent = algorithm.init(cfg, jax.random.PRNGKey(0), 6)
+    algorithm = make_algorithm(cfg)
+    agent = algorithm.init(jax.random.PRNGKey(0), 6)
     # Make the target net differ from the online one, so the two targets differ.
-    other = algorithm.init(cfg, jax.random.PRNGKey(1), 6)
-    agent = {**agent, "target_params": other["params"]}
+    agent = agent.replace(target_q=algorithm.init(jax.random.PRNGKey(1), 6).q)
     batch = _batch(6, jax.random.PRNGKey(2))
-    net = D._net(cfg)
-    qt = np.asarray(net.apply(agent["target_params"]["q"], batch["next_obs"]))
-    qo = np.asarray(net.apply(agent["params"]["q"], batch["next_obs"]))
+    net = D.network(cfg)
+    qt = np.asarray(net.apply(agent.target_q, batch["next_obs"]))
+    qo = np.asarray(net.apply(agent.q, batch["next_obs"]))
     boot = qt[np.arange(3), qo.argmax(-1)] if algo == "ddqn" else qt.max(-1)
+    assert not np.allclose(qt[np.arange(3), qo.argmax(-1)], qt.max(-1))   # the two targets differ here
     want = np.asarray(R) + 0.9 * (1.0 - np.asarray(TERM)) * boot
-    q = np.asarray(net.apply(agent["params"]["q"], batch["obs"]))[np.arange(3), [0, 4, 14]]
-    update = _jit_update(algo)
-    new, metrics = update(cfg, agent, batch, jax.random.PRNGKey(3))
+    q = np.asarray(net.apply(agent.q, batch["obs"]))[np.arange(3), [0, 4, 14]]
+    update = jax.jit(algorithm.update)
+    new, metrics = update(agent, batch, jax.random.PRNGKey(3))
     assert float(metrics["target"]) == pytest.approx(want.mean(), rel=1e-5)
     td = q - want
     huber = np.where(np.abs(td) <= 1.0, 0.5 * td ** 2, np.abs(td) - 0.5)
     assert float(metrics["q_loss"]) == pytest.approx(huber.mean(), rel=1e-5)
-    assert int(new["opt_states"]["grad_steps"]) == 1
+    assert int(new.grad_steps) == 1
     # An invalid row (a reset transition) is weighed out of target and loss.
     b2 = _batch(6, jax.random.PRNGKey(2), valid=(True, False, True))
-    _, m2 = update(cfg, agent, b2, jax.random.PRNGKey(3))
+    _, m2 = update(agent, b2, jax.random.PRNGKey(3))
     assert float(m2["target"]) == pytest.approx(want[[0, 2]].mean(), rel=1e-5)
     # n-step rows bootstrap with their own discount (gamma ** m), not gamma.
     discount = jnp.array([0.9, 0.81, 0.729])
-    _, m3 = update(cfg, agent, {**batch, "discount": discount}, jax.random.PRNGKey(3))
+    _, m3 = update(agent, {**batch, "discount": discount}, jax.random.PRNGKey(3))
     want3 = np.asarray(R) + np.asarray(discount) * (1.0 - np.asarray(TERM)) * boot
     assert float(m3["target"]) == pytest.approx(want3.mean(), rel=1e-5)
 
 
-def test_ddqn_is_double_regardless_of_flag_and_mse_loss():
-    cfg = _tiny_config("dqn", double=True, loss="mse")
-    agent = D.dqn_init(cfg, jax.random.PRNGKey(0), 6)
-    agent = {**agent, "target_params": D.dqn_init(cfg, jax.random.PRNGKey(1), 6)["params"]}
-    batch = _batch(6, jax.random.PRNGKey(2))
-    _, m_dqn_flag = _jit_update("dqn")(cfg, agent, batch, None)
-    _, m_ddqn = _jit_update("ddqn")(dataclasses.replace(cfg, dqn=DQNConfig(loss="mse")), agent, batch, None)
-    assert float(m_dqn_flag["target"]) == pytest.approx(float(m_ddqn["target"]), rel=1e-6)
-    net = D._net(cfg)
-    q = np.asarray(net.apply(agent["params"]["q"], batch["obs"]))[np.arange(3), [0, 4, 14]]
-    y = np.asarray(D.q_target(R, TERM, net.apply(agent["target_params"]["q"], batch["next_obs"]),
-                              net.apply(agent["params"]["q"], batch["next_obs"]), 0.9, True))
-    assert float(m_ddqn["q_loss"]) == pytest.approx(np.mean(0.5 * (q - y) ** 2), rel=1e-5)
-
-
-def test_hard_and_polyak_target_updates():
+def test_hard_target_updates():
     cfg = _tiny_config("dqn", target_period=2)
-    agent = D.dqn_init(cfg, jax.random.PRNGKey(0), 6)
+    algorithm = make_algorithm(cfg)
+    agent = algorithm.init(jax.random.PRNGKey(0), 6)
     batch = _batch(6, jax.random.PRNGKey(2))
-    upd = _jit_update("dqn")
-    a1, _ = upd(cfg, agent, batch, None)      # step 1: target untouched
+    upd = jax.jit(algorithm.update)
+    a1, _ = upd(agent, batch, None)      # step 1: target untouched
     leaf = lambda t: np.asarray(jax.tree_util.tree_leaves(t)[0])
-    np.testing.assert_array_equal(leaf(a1["target_params"]), leaf(agent["target_params"]))
-    a2, _ = upd(cfg, a1, batch, None)         # step 2: hard copy
-    np.testing.assert_array_equal(leaf(a2["target_params"]), leaf(a2["params"]))
-    pcfg = dataclasses.replace(_tiny_config("dqn", target_update="polyak"), tau=0.25)
-    p1, _ = upd(pcfg, agent, batch, None)
-    np.testing.assert_allclose(leaf(p1["target_params"]),
-                               0.75 * leaf(agent["target_params"]) + 0.25 * leaf(p1["params"]), rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(leaf(a1.target_q), leaf(agent.target_q))
+    assert not np.array_equal(leaf(a1.q), leaf(agent.q))
+    a2, _ = upd(a1, batch, None)         # step 2: hard copy
+    np.testing.assert_array_equal(leaf(a2.target_q), leaf(a2.q))
 
 
 def test_explore_uniform_greedy_and_policy():
     cfg = _tiny_config("dqn", eps_start=0.0, eps_end=0.0)
-    agent = D.dqn_init(cfg, jax.random.PRNGKey(0), 6)
+    algorithm = make_algorithm(cfg)
+    agent = algorithm.init(jax.random.PRNGKey(0), 6)
     obs = jax.random.normal(jax.random.PRNGKey(5), (64, 6))
-    explore = jax.jit(D.dqn_explore, static_argnums=0)
-    action, index = explore(cfg, agent, obs, jax.random.PRNGKey(6), jnp.bool_(False))
+    explore = jax.jit(algorithm.explore)
+    action, index = explore(agent, obs, jax.random.PRNGKey(6), jnp.bool_(False))
     assert index.dtype == jnp.int32 and action.shape == (64, 2)
-    greedy = jnp.argmax(D._net(cfg).apply(agent["params"]["q"], obs), -1)
+    greedy = jnp.argmax(D.network(cfg).apply(agent.q, obs), -1)
     np.testing.assert_array_equal(index, greedy)                      # eps = 0: greedy
     np.testing.assert_array_equal(action, D.index_to_action(cfg.dqn, index))
-    np.testing.assert_array_equal(D.dqn_policy(cfg)(get_algorithm("dqn").export(agent), obs), action)
-    _, rand = explore(cfg, agent, obs, jax.random.PRNGKey(6), jnp.bool_(True))
+    np.testing.assert_array_equal(algorithm.policy(algorithm.export(agent), obs), action)
+    _, rand = explore(agent, obs, jax.random.PRNGKey(6), jnp.bool_(True))
     assert len(set(np.asarray(rand).tolist())) > 5                      # uniform phase: random indices
 
 
 # --- the shared trainer --------------------------------------------------------------------------
 
-def test_tiny_train_run_compiles_once_and_learns_counters(tmp_path):
-    from jaxpark.agents.sac import make_trainer
+def test_tiny_train_run_compiles_once_and_exports(tmp_path):
     from jaxpark.checkpoint import export_policy
     from jaxpark.config import to_dict
     from jaxpark.policies import load_policy
@@ -212,21 +183,43 @@ def test_tiny_train_run_compiles_once_and_learns_counters(tmp_path):
                       env=EnvConfig(scenario="parallel", n_rays=4, grid_size=1, max_steps=12, shield=True),
                       curriculum=CurriculumConfig(enabled=False),   # the curriculum path is SAC's test; compile less
                       dqn=DQNConfig(eps_decay_steps=64))
-    trainer = make_trainer(cfg)
+    trainer = tr.make_trainer(cfg)
     ts = trainer.init(jax.random.PRNGKey(0))
     ts, m1 = trainer.train_chunk(ts, trainer.iters_per_chunk)
     ts, m2 = trainer.train_chunk(ts, trainer.iters_per_chunk)
     assert trainer.train_chunk._cache_size() == 1
     assert int(ts.step) == 32
     # learning from env step 8: iterations at steps 8, 12, ..., 28 -> 6 x 2 gradient steps
-    assert int(ts.opt_states["grad_steps"]) == 12
+    assert int(ts.agent.grad_steps) == 12
     assert ts.buffer.data["action"].dtype == jnp.int32
-    assert all(np.isfinite(float(v)) for v in m2.values()) and float(m2["epsilon"]) < 1.0
-    # Export and reload as a shipped policy.
+    assert all(np.isfinite(float(v)) for v in m2.values())
+    # epsilon after 6 collection steps of 4 env steps each of learning, on its linear schedule
+    eps = float(D.epsilon(cfg.dqn, D.learning_env_steps(cfg, ts.agent.grad_steps)))
+    assert eps == pytest.approx(1.0 - 0.95 * 24 / 64, abs=1e-6) and eps < float(m2["epsilon"]) < float(m1["epsilon"])
+    # Export and reload as a shipped policy: the config has a dqn group and no sac group.
+    assert "sac" not in to_dict(cfg) and to_dict(cfg)["dqn"]["target_period"] == 1000
     path = export_policy(str(tmp_path / "policy"), cfg.algo, to_dict(cfg), trainer.algo.export(ts.agent))
     policy = load_policy(path)
+    assert policy.train_config == cfg
     assert policy.env_config.shield and policy.env_params().shield      # the shield travels with the policy
-    act = policy.act(jnp.zeros((3, policy.obs_dim)))
-    assert act.shape == (3, 2)
+    obs = jax.random.normal(jax.random.PRNGKey(3), (5, policy.obs_dim))
+    np.testing.assert_array_equal(policy.act(obs), trainer.algo.policy(trainer.algo.export(ts.agent), obs))
     grid = {tuple(r) for r in np.asarray(D.action_grid(cfg.dqn)).tolist()}
-    assert all(tuple(r) in grid for r in np.asarray(act).tolist())
+    assert all(tuple(r) in grid for r in np.asarray(policy.act(obs)).tolist())
+
+
+def test_short_run_learns_to_drive_toward_the_spot():
+    """DQN learns the trivial task of test_sac (reward: progress toward the spot): the greedy
+    policy's progress over 30 steps rises from below 0 m to over 1.5 m.
+
+    Measured 2026-12-16: -1.25 m before, 2.73 m after 9 600 env steps (2 400 gradient steps, seeded)."""
+    from test_sac import LEARN
+
+    cfg = dataclasses.replace(LEARN, algo="dqn", sac=None, dqn=DQNConfig(lr=1e-3, eps_decay_steps=2000, target_period=100))
+    trainer = tr.make_trainer(cfg)
+    ts = trainer.init(jax.random.PRNGKey(0))
+    key = jax.random.PRNGKey(99)
+    before = float(trainer.evaluate(trainer.algo.export(ts.agent), key)["return"])
+    ts, _ = trainer.train_chunk(ts, trainer.iters_per_chunk)
+    after = float(trainer.evaluate(trainer.algo.export(ts.agent), key)["return"])
+    assert before < 0.5 and after > 1.5, (before, after)

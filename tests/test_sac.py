@@ -1,5 +1,6 @@
-"""SAC: losses and targets by hand, entropy tuning, termination vs truncation, the replay buffer,
-checkpoints and resume, one compile per chunk, and a short run that learns (tiny networks)."""
+"""SAC and the shared trainer: losses and targets by hand, entropy tuning, termination vs
+truncation, the replay buffer, the curriculum, checkpoints and resume, one compile per chunk,
+and a short run that must learn (tiny networks, a trivial reward)."""
 
 import dataclasses
 import os
@@ -11,11 +12,14 @@ import numpy as np
 import pytest
 
 import jaxpark
-from jaxpark.agents import CurriculumConfig, TrainConfig
+from jaxpark.agents import CurriculumConfig, SACConfig, TrainConfig
+from jaxpark.agents import curriculum
 from jaxpark.agents import replay as rb
 from jaxpark.agents import sac
+from jaxpark.agents import trainer as tr
 from jaxpark.agents.networks import squash_sample
-from jaxpark.env import EnvConfig
+from jaxpark.config import ConfigError
+from jaxpark.env import EnvConfig, RewardConfig
 
 jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", "build", "jax_cache"))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
@@ -25,6 +29,10 @@ TINY = TrainConfig(hidden=(16, 16), num_envs=4, batch_size=16, buffer_size=256, 
                    env=EnvConfig(n_rays=8, grid_size=1, max_steps=30, lidar_noise=0.0),
                    curriculum=CurriculumConfig(walk_min=1.0, walk_max=1.0, p_generator_min=0.0, p_generator_max=0.0))
 D = jaxpark.make_params(TINY.env).obs_dim
+
+
+def _with(cfg, **sac_keys):
+    return dataclasses.replace(cfg, sac=dataclasses.replace(cfg.sac, **sac_keys))
 
 
 def _batch(b=3, key=0):
@@ -52,29 +60,32 @@ def test_truncation_bootstraps_termination_does_not():
 
 
 def test_losses_by_hand():
-    agent = sac.sac_init(TINY, jax.random.PRNGKey(1), D)
+    agent = sac.make_sac(TINY).init(jax.random.PRNGKey(1), D).replace(log_alpha=jnp.log(0.2))
     batch, key = _batch(), jax.random.PRNGKey(7)
-    log_alpha = jnp.log(0.2)
-    critic_loss, actor_loss, alpha_loss, y = sac.sac_losses(TINY, agent["params"], agent["target_params"], log_alpha, batch, key)
-    actor, critic = sac._nets(TINY)
+
+    @jax.jit
+    def values(agent, batch, key, lp):
+        critic_loss, actor_loss, alpha_loss, y = sac.losses(TINY, agent, batch, key)
+        return y, critic_loss(agent.critic)[0], actor_loss(agent.actor)[0], alpha_loss(agent.log_alpha, lp)
+
+    actor, critic = sac.networks(TINY)
     k_next, k_pi = jax.random.split(key)
-    m, ls = actor.apply(agent["params"]["actor"], batch["next_obs"])
+    m, ls = actor.apply(agent.actor, batch["next_obs"])
     a2, lp2 = squash_sample(m, ls, k_next)
-    nq = np.asarray(critic.apply(agent["target_params"]["critic"], batch["next_obs"], a2))
+    nq = np.asarray(critic.apply(agent.target_critic, batch["next_obs"], a2))
     y_hand = np.asarray(batch["reward"]) + 0.99 * (1 - np.asarray(batch["terminated"], float)) * (nq.min(0) - 0.2 * np.asarray(lp2))
-    np.testing.assert_allclose(y, y_hand, rtol=1e-5, atol=1e-6)
-    q = np.asarray(critic.apply(agent["params"]["critic"], batch["obs"], batch["action"]))
-    lq, _ = critic_loss(agent["params"]["critic"])
-    np.testing.assert_allclose(lq, 0.5 * ((q - y_hand) ** 2).mean(1).sum(), rtol=1e-5)
-    m, ls = actor.apply(agent["params"]["actor"], batch["obs"])
+    m, ls = actor.apply(agent.actor, batch["obs"])
     a, lp = squash_sample(m, ls, k_pi)
-    qpi = np.asarray(critic.apply(agent["params"]["critic"], batch["obs"], a)).min(0)
-    lpi, _ = actor_loss(agent["params"]["actor"])
+    y, lq, lpi, la = values(agent, batch, key, lp)
+    np.testing.assert_allclose(y, y_hand, rtol=1e-5, atol=1e-6)
+    q = np.asarray(critic.apply(agent.critic, batch["obs"], batch["action"]))
+    np.testing.assert_allclose(lq, 0.5 * ((q - y_hand) ** 2).mean(1).sum(), rtol=1e-5)
+    qpi = np.asarray(critic.apply(agent.critic, batch["obs"], a)).min(0)
     np.testing.assert_allclose(lpi, np.mean(0.2 * np.asarray(lp) - qpi), rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(alpha_loss(log_alpha, lp), -np.log(0.2) * np.mean(np.asarray(lp) - 2.0), rtol=1e-5)
+    np.testing.assert_allclose(la, -np.log(0.2) * np.mean(np.asarray(lp) - 2.0), rtol=1e-5)
     # Invalid rows (resets) do not count.
     b2 = {**batch, "valid": jnp.array([True, False, True]), "reward": batch["reward"].at[1].set(1e6)}
-    lq2, _ = sac.sac_losses(TINY, agent["params"], agent["target_params"], log_alpha, b2, key)[0](agent["params"]["critic"])
+    lq2 = values(agent, b2, key, lp)[1]
     keep = [0, 2]
     np.testing.assert_allclose(lq2, 0.5 * ((q[:, keep] - y_hand[keep]) ** 2).mean(1).sum(), rtol=1e-5)
 
@@ -91,51 +102,50 @@ def test_squash_log_prob_matches_density():
 
 @pytest.mark.parametrize("target,direction", [(-2.0, -1), (5.0, +1)])
 def test_entropy_tuning_moves_alpha(target, direction):
-    cfg = dataclasses.replace(TINY, target_entropy=target, alpha_lr=1e-2)
-    agent = sac.sac_init(cfg, jax.random.PRNGKey(2), D)
-    upd = jax.jit(lambda a, k: sac.sac_update(cfg, a, _batch(), k))
-    before = float(agent["log_alpha"])
+    algo = sac.make_sac(_with(TINY, target_entropy=target, alpha_lr=1e-2))
+    agent = algo.init(jax.random.PRNGKey(2), D)
+    upd = jax.jit(lambda a, k: algo.update(a, _batch(), k))
+    before = float(agent.log_alpha)
     for i in range(5):
         agent, metrics = upd(agent, jax.random.PRNGKey(i))
     # Initial policy entropy is about -0.2 nats: above -2 (alpha must fall), below 5 (alpha must rise).
-    assert np.sign(float(agent["log_alpha"]) - before) == direction
+    assert np.sign(float(agent.log_alpha) - before) == direction
 
 
 def test_polyak_target():
-    agent = sac.sac_init(TINY, jax.random.PRNGKey(2), D)
-    new, _ = sac.sac_update(TINY, agent, _batch(), jax.random.PRNGKey(0))
+    algo = sac.make_sac(TINY)
+    agent = algo.init(jax.random.PRNGKey(2), D)
+    new, _ = jax.jit(algo.update)(agent, _batch(), jax.random.PRNGKey(0))
     leaf = lambda t: jax.tree_util.tree_leaves(t)[0]
-    expect = (1 - TINY.tau) * leaf(agent["target_params"]["critic"]) + TINY.tau * leaf(new["params"]["critic"])
-    np.testing.assert_allclose(leaf(new["target_params"]["critic"]), expect, rtol=1e-6, atol=1e-7)
+    expect = (1 - TINY.sac.tau) * leaf(agent.target_critic) + TINY.sac.tau * leaf(new.critic)
+    np.testing.assert_allclose(leaf(new.target_critic), expect, rtol=1e-6, atol=1e-7)
 
 
 def test_averaged_actor_is_a_mean_then_an_ema_and_is_what_ships():
-    cfg = dataclasses.replace(TINY, policy_avg=0.25)
-    agent = sac.sac_init(cfg, jax.random.PRNGKey(2), D)
-    plain = sac.sac_init(TINY, jax.random.PRNGKey(2), D)
-    upd = jax.jit(lambda a, k: sac.sac_update(cfg, a, _batch(), k))
+    avg, plain = sac.make_sac(_with(TINY, policy_avg=0.25)), sac.make_sac(TINY)
+    agent = avg.init(jax.random.PRNGKey(2), D)
+    upd = jax.jit(lambda a, k: avg.update(a, _batch(), k))
     leaf = lambda t: np.asarray(jax.tree_util.tree_leaves(t)[0], np.float64)
     actors = []
     for i in range(6):
         agent, _ = upd(agent, jax.random.PRNGKey(i))
-        actors.append(leaf(agent["params"]["actor"]))
+        actors.append(leaf(agent.actor))
     # rates 1, 1/2, 1/3, 1/4 (a plain mean of the first four actors), then 0.25 (an EMA)
     expect = np.mean(actors[:4], axis=0)
     for a in actors[4:]:
         expect = 0.75 * expect + 0.25 * a
-    np.testing.assert_allclose(leaf(agent["target_params"]["actor_avg"]), expect, rtol=1e-5, atol=1e-6)
-    assert int(agent["target_params"]["actor_avg_n"]) == 6
-    assert sac.sac_export(agent) is agent["target_params"]["actor_avg"]
-    assert sac.online_actor(agent) is agent["params"]["actor"]
+    np.testing.assert_allclose(leaf(agent.actor_avg), expect, rtol=1e-5, atol=1e-6)
+    assert int(agent.avg_count) == 6
+    assert avg.export(agent) is agent.actor_avg and avg.variants(agent)["online"] is agent.actor
     # The average never feeds back: the online update is the one without it.
-    new_plain, _ = sac.sac_update(TINY, plain, _batch(), jax.random.PRNGKey(0))
-    new_avg, _ = sac.sac_update(cfg, sac.sac_init(cfg, jax.random.PRNGKey(2), D), _batch(), jax.random.PRNGKey(0))
-    np.testing.assert_array_equal(leaf(new_plain["params"]["actor"]), leaf(new_avg["params"]["actor"]))
-    assert "actor_avg" not in new_plain["target_params"] and sac.sac_export(new_plain) is new_plain["params"]["actor"]
-    for bad, msg in ((dataclasses.replace(TINY, policy_avg=1.0), "policy_avg must be in"),
-                     (dataclasses.replace(TINY, algo="dqn", policy_avg=0.01), "SAC key")):
-        with pytest.raises(ValueError, match=msg):
-            sac.make_trainer(bad)
+    new_plain, _ = plain.update(plain.init(jax.random.PRNGKey(2), D), _batch(), jax.random.PRNGKey(0))
+    new_avg, _ = avg.update(avg.init(jax.random.PRNGKey(2), D), _batch(), jax.random.PRNGKey(0))
+    np.testing.assert_array_equal(leaf(new_plain.actor), leaf(new_avg.actor))
+    assert new_plain.actor_avg is None and plain.export(new_plain) is new_plain.actor and plain.variants(new_plain) == {}
+    with pytest.raises(ValueError, match="policy_avg must be in"):
+        tr.make_trainer(_with(TINY, policy_avg=1.0))
+    with pytest.raises(ConfigError, match="sac group in a config of algo 'dqn'"):
+        TrainConfig(algo="dqn", sac=SACConfig(policy_avg=0.01))     # SAC keys have no place in a DQN config
 
 
 def test_replay_wraps_around_and_samples_filled_rows():
@@ -195,35 +205,62 @@ def test_n_step_returns_against_episodes():
 
 def test_n_step_targets_train_and_bad_values_raise():
     cfg = dataclasses.replace(TINY, n_step=3)
-    trainer = sac.make_trainer(cfg)
+    trainer = tr.make_trainer(cfg)
     ts = trainer.init(jax.random.PRNGKey(0))
     ts, metrics = trainer.train_chunk(ts, trainer.iters_per_chunk)
     ts, metrics = trainer.train_chunk(ts, trainer.iters_per_chunk)
     assert np.isfinite(float(metrics["critic_loss"])) and float(metrics["critic_loss"]) > 0.0
-    batch = sac._mixed_batch(cfg, ts.buffer, None, jax.random.PRNGKey(1), ts.step)
+    batch = tr.mixed_batch(cfg, ts.buffer, None, jax.random.PRNGKey(1), ts.step)
     m = np.log(np.asarray(batch["discount"])) / np.log(0.99)  # rewards summed per row
     np.testing.assert_allclose(m, np.round(m), atol=1e-3)
     assert set(np.round(m).astype(int).tolist()) <= {1, 2, 3} and 3 in np.round(m)
     with pytest.raises(ValueError, match="n_step"):
-        sac.make_trainer(dataclasses.replace(TINY, n_step=0))
+        tr.make_trainer(dataclasses.replace(TINY, n_step=0))
     with pytest.raises(ValueError, match="multiple of num_envs"):
-        sac.make_trainer(dataclasses.replace(TINY, n_step=2, buffer_size=250))
+        tr.make_trainer(dataclasses.replace(TINY, n_step=2, buffer_size=250))
 
 
 def test_walk_start_is_free_and_near_the_spot():
     env = jaxpark.make("perpendicular", lidar_noise=0.0)
     case = env.sample_lot(jax.random.key(3))
     for d in (0.5, 3.0, 8.0):
-        start = sac.walk_start(case, jax.random.PRNGKey(1), d)
+        start = curriculum.walk_start(case, jax.random.PRNGKey(1), d)
         foot = case.car.footprint(*start)
         assert not bool(jaxpark.env.in_collision(case.car, jaxpark.VehicleState(*start, 0.0, 0.0), case, case.moving))
         spot_dist = float(jnp.hypot(foot[0] - case.spot[0], foot[1] - case.spot[1]))
         assert spot_dist <= d + 1e-3
+        assert spot_dist >= 0.2 * d      # it did drive out (the first arc leaves along the spot's axis)
+
+
+def test_curriculum_reset_distribution_and_level():
+    """The curriculum as a reset distribution: at p_generator 0 every draw is a tagged walk start
+    near the spot, at p_generator 1 none is (the generator's own start); the level follows the
+    success EMA of the tagged episodes and stays put while the curriculum is off."""
+    params = jaxpark.make_params(TINY.env)
+    keys = jax.random.split(jax.random.PRNGKey(0), 8)
+    draws = lambda cur: jax.jit(jax.vmap(lambda k: curriculum.reset_fn(cur, jnp.float32(0.0))(k, params)))(keys)
+    walk = draws(TINY.curriculum)
+    assert bool(jnp.all(walk.tag))
+    gen_cur = dataclasses.replace(TINY.curriculum, p_generator_min=1.0, p_generator_max=1.0)
+    gen = draws(gen_cur)
+    fresh = jax.jit(jax.vmap(lambda k: jaxpark.env.sample_lot(params, jax.random.split(k)[0])))(keys)
+    assert not bool(jnp.any(gen.tag))
+    np.testing.assert_array_equal(gen.case.start, fresh.start)              # the same lot, its own start
+    np.testing.assert_array_equal(walk.case.spot, fresh.spot)
+    assert not np.allclose(walk.case.start, fresh.start)
+    cur = dataclasses.replace(TINY.curriculum, level_step=0.1, ema=0.5)
+    level, ema = curriculum.update_level(cur, 0.5, 0.5, 2.0, 2.0, True)      # two walk episodes, both parked
+    assert float(ema) == pytest.approx(1.0) and float(level) == pytest.approx(0.6)
+    level, ema = curriculum.update_level(cur, 0.5, 0.2, 1.0, 0.0, True)      # EMA below down_threshold
+    assert float(ema) == pytest.approx(0.1) and float(level) == pytest.approx(0.4)
+    assert float(curriculum.update_level(cur, 0.5, 0.9, 0.0, 0.0, False)[0]) == pytest.approx(0.5)  # not learning yet
+    off = dataclasses.replace(cur, enabled=False)
+    assert float(curriculum.update_level(off, 0.5, 0.9, 1.0, 1.0, True)[0]) == 0.5
 
 
 @pytest.fixture(scope="module")
 def trainer():
-    return sac.make_trainer(TINY, wrap=lambda f: chex.assert_max_traces(f, n=1), donate=False)
+    return tr.make_trainer(TINY, wrap=lambda f: chex.assert_max_traces(f, n=1), donate=False)
 
 
 def test_chunk_compiles_once_and_checkpoint_resume(trainer, tmp_path):
@@ -233,55 +270,67 @@ def test_chunk_compiles_once_and_checkpoint_resume(trainer, tmp_path):
     for _ in range(2):
         ts, m = trainer.train_chunk(ts, trainer.iters_per_chunk)
     assert int(ts.step) == 2 * 64 and int(ts.buffer.size) == 128
+    # Every lot starts at a curriculum start (p_generator 0): every episode that ended is tagged.
+    assert float(ts.stats["episodes"]) > 0 and float(ts.stats["walk_episodes"]) == float(ts.stats["episodes"])
     ck = Checkpointer(tmp_path / "ck", keep=1)
     ck.save(int(ts.step), ts)
     back = ck.restore(jax.eval_shape(trainer.init, jax.random.PRNGKey(0)))
     chex.assert_trees_all_equal(jax.device_get(back), jax.device_get(ts))
     a, ma = trainer.train_chunk(ts, trainer.iters_per_chunk)      # same chunk length: no retrace
     b, mb = trainer.train_chunk(back, trainer.iters_per_chunk)
-    chex.assert_trees_all_close(jax.device_get(a.params), jax.device_get(b.params))
+    chex.assert_trees_all_close(jax.device_get(a.agent), jax.device_get(b.agent))
     assert int(a.step) == int(b.step) == 3 * 64
     ck.save(int(a.step), a)
     assert ck.all_steps() == [192]
     ck.close()
 
 
-def test_vmap_over_seeds_and_learning_improves_return():
+def test_vmap_over_seeds():
     cfg = dataclasses.replace(TINY, total_steps=64 * 6, learning_starts=64, updates_per_step=2)
-    train = jax.jit(jax.vmap(sac.make_train(cfg)))
+    train = jax.jit(jax.vmap(tr.make_train(cfg)))
     ts, metrics = train(jax.random.split(jax.random.PRNGKey(0), 2))
     assert ts.step.shape == (2,) and metrics["critic_loss"].shape == (2, 6)
+    assert np.all(np.asarray(ts.step) == 64 * 6)
     assert np.all(np.isfinite(np.asarray(metrics["critic_loss"])))
+    leaf = np.asarray(jax.tree_util.tree_leaves(ts.agent.actor)[0])
+    assert not np.allclose(leaf[0], leaf[1])          # two seeds, two different agents
 
 
-def test_short_run_improves_return():
-    """A tiny agent learns to drive toward the spot (progress reward): eval return rises.
+#: A trivial setting for the learning tests: the reward is only the progress toward the spot
+#: (metres per episode), no obstacles in the way of short episodes. Standing still earns 0.
+PROGRESS = RewardConfig(distance=0.0, heading=0.0, collision=0.0, time=0.0, progress=1.0, heading_progress=0.0,
+                        success=0.0)
+LEARN = TrainConfig(hidden=(32, 32), num_envs=16, batch_size=64, buffer_size=4096, learning_starts=256,
+                    updates_per_step=4, log_every=16 * 600, eval_episodes=32, gamma=0.9,
+                    env=EnvConfig(n_rays=4, grid_size=1, max_steps=30, lidar_noise=0.0, reward=PROGRESS),
+                    curriculum=CurriculumConfig(enabled=False), sac=SACConfig(actor_lr=1e-3, critic_lr=1e-3))
 
-    Measured 2026-12-14: -2.50 -> -2.46 after 200 iterations / 400 gradient steps (seeded, so
-    deterministic here); a test-sized run moves the return by hundredths, not by 0.5."""
-    cfg = dataclasses.replace(TINY, hidden=(32, 32), num_envs=8, log_every=8 * 200, learning_starts=256, batch_size=64,
-                              updates_per_step=2, actor_lr=1e-3, critic_lr=1e-3, buffer_size=4096, eval_episodes=16,
-                              env=dataclasses.replace(TINY.env, max_steps=20),
-                              curriculum=CurriculumConfig(enabled=False))
-    trainer = sac.make_trainer(cfg)
+
+def test_short_run_learns_to_drive_toward_the_spot():
+    """SAC learns the trivial task: the deterministic policy's progress toward the spot over 30
+    steps rises from ~0 m (an untrained actor barely moves) to over a metre.
+
+    Measured 2026-12-16: -0.03 m before, 1.61 m after 9 600 env steps (2 400 gradient steps, seeded)."""
+    trainer = tr.make_trainer(LEARN)
     ts = trainer.init(jax.random.PRNGKey(0))
     key = jax.random.PRNGKey(99)
     before = float(trainer.evaluate(trainer.algo.export(ts.agent), key)["return"])
     ts, _ = trainer.train_chunk(ts, trainer.iters_per_chunk)
     after = float(trainer.evaluate(trainer.algo.export(ts.agent), key)["return"])
-    assert after > before + 0.02, (before, after)
+    assert abs(before) < 0.2 and after > 1.0, (before, after)
 
 
 def test_action_repeat_counts_env_steps_and_bad_values_raise():
     """With ``action_repeat = 2`` a collection step is ``num_envs`` decisions of two env steps each:
     the step counter and the chunk length count env steps, and episodes end in half the decisions."""
     cfg = dataclasses.replace(TINY, action_repeat=2)
-    trainer = sac.make_trainer(cfg)
+    trainer = tr.make_trainer(cfg)
     assert trainer.iters_per_chunk == 64 // (4 * 2)
     ts = trainer.init(jax.random.PRNGKey(0))
     ts, _ = trainer.train_chunk(ts, trainer.iters_per_chunk)
     assert int(ts.step) == 64 and int(ts.buffer.size) == 32
-    assert np.all(np.asarray(ts.env_states.info["steps"]) % 2 == 0) or bool(jnp.any(ts.env_states.done))
+    steps = np.asarray(ts.env_states.info["steps"])
+    assert np.all((steps % 2 == 0) | np.asarray(ts.env_states.done)) and steps.max() > 0
     for key, value in (("action_repeat", 0), ("num_envs", 0), ("gamma", 1.5)):
         with pytest.raises(ValueError, match=key):
-            sac.make_trainer(dataclasses.replace(TINY, **{key: value}))
+            tr.make_trainer(dataclasses.replace(TINY, **{key: value}))

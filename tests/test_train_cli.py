@@ -24,6 +24,20 @@ def test_help():
     for mod, flag in (("jaxpark.train", "--resume"), ("jaxpark.evaluate", "--json")):
         out = subprocess.run([sys.executable, "-m", mod, "--help"], capture_output=True, text=True, timeout=600)
         assert out.returncode == 0 and "usage" in out.stdout.lower() and flag in out.stdout
+        if mod == "jaxpark.train":
+            train_help = out.stdout
+    # train --help names every config key, with its default and (for the training stack's own
+    # groups) its meaning.
+    from jaxpark.agents.config import TrainConfig
+    from jaxpark.config import describe
+    lines = train_help.splitlines()
+    for key, default, comment in describe(TrainConfig):
+        at = [i for i, l in enumerate(lines) if l.startswith(f"  {key} = ")]
+        assert len(at) == 1, key
+        if not key.startswith("env."):
+            assert comment and comment in " ".join(lines[at[0]:at[0] + 2]), key
+    for key in ("env.shield_rays", "sac.policy_avg", "demos.n_lots", "dqn.target_period", "curriculum.walk_max"):
+        assert f"  {key} = " in train_help
 
 
 def test_bad_set_key(tmp_path, capsys):
@@ -86,11 +100,12 @@ def test_averaged_actor_ships_beside_the_online_one(run_dir, tmp_path):
     from jaxpark.policies import load_policy
     out = tmp_path / "avg"
     assert train.main(["--config", str(run_dir / "tiny.yaml"), "--out", str(out), "--no-progress",
-                       "--set", "policy_avg=0.1", "--set", "total_steps=64"]) == 0
+                       "--set", "sac.policy_avg=0.1", "--set", "total_steps=64"]) == 0
     row = json.loads((out / "metrics.jsonl").read_text().splitlines()[-1])
-    assert 0.0 <= row["online_strict_success"] <= 1.0 and 0.0 <= row["online_collision_rate"] <= 1.0
+    assert {"online_strict_success", "online_collision_rate"} <= set(row)
     avg, online = load_policy(out / "policy"), load_policy(out / "policy_online")
-    assert avg.train_config.policy_avg == 0.1 and json.loads((out / "policy_online" / "policy.json").read_text())["online"]
+    assert avg.train_config.sac.policy_avg == 0.1 and online.train_config.sac.policy_avg == 0.0
+    assert json.loads((out / "policy_online" / "policy.json").read_text())["online"]
     obs = np.random.default_rng(0).normal(size=(5, avg.obs_dim)).astype(np.float32)
     assert not np.allclose(avg.act(obs), online.act(obs))    # two different actors
 
@@ -110,7 +125,8 @@ def test_evaluate_json(run_dir, tmp_path):
     assert evaluate.main(["--policy", policy, "--cases", str(cases), "--json", str(js)]) == 0
     res = json.loads(js.read_text())
     assert res["n"] == 2 and res["checked"] and res["per_case"][0]["name"] == "perp-000"
-    assert 0.0 <= res["timeout_rate"] <= 1.0
+    timeouts = [not c["strict"] and not c["collision"] and c["steps"] >= 20 for c in res["per_case"]]
+    assert res["timeout_rate"] == pytest.approx(np.mean(timeouts))
     assert evaluate.main(["--policy", str(tmp_path), "--scenario", "parallel"]) == 2
 
 
@@ -164,6 +180,54 @@ def test_train_with_demonstrations_resumes(tmp_path, capsys):
     assert evaluate.main(["--policy", str(out / "policy"), "--scenario", "perpendicular", "--episodes", "2",
                           "--json", str(js)]) == 0
     assert json.loads(js.read_text())["n"] == 2
+
+
+def test_non_finite_loss_stops_and_keeps_the_last_checkpoint(run_dir, tmp_path, capsys):
+    """A reward that overflows makes the critic loss infinite once learning starts (the second
+    chunk): the run stops with status 3 and a message, writes no policy, and the checkpoint of
+    the last good chunk stays the latest."""
+    from jaxpark import train
+    from jaxpark.checkpoint import Checkpointer
+    out = tmp_path / "nan"
+    assert train.main(["--config", str(run_dir / "tiny.yaml"), "--out", str(out), "--no-progress",
+                       "--set", "learning_starts=64", "--set", "checkpoint_every=64", "--set", "total_steps=256",
+                       "--set", "env.reward.time=1e38", "--set", "env.reward.distance=1e38"]) == 3
+    err = capsys.readouterr().err
+    assert "non-finite" in err and "critic_loss" in err and "step 64" in err
+    assert not (out / "policy").exists()
+    ck = Checkpointer(out / "checkpoints")
+    assert ck.all_steps() == [64]
+    ck.close()
+
+
+def test_ctrl_c_saves_a_checkpoint_and_the_policy(run_dir, tmp_path, monkeypatch, capsys):
+    """Ctrl-C during a chunk: the run finishes that chunk, saves a checkpoint and the policy, and
+    exits 0; a resume continues from there."""
+    import signal
+
+    from jaxpark import train
+    from jaxpark.agents import trainer as tr
+    make = tr.make_trainer
+
+    def interrupted_trainer(cfg, *args, **kw):
+        t = make(cfg, *args, **kw)
+
+        def chunk(ts, n):
+            out = t.train_chunk(ts, n)
+            signal.raise_signal(signal.SIGINT)         # as if Ctrl-C came during the first chunk
+            return out
+        return t._replace(train_chunk=chunk)
+
+    monkeypatch.setattr(tr, "make_trainer", interrupted_trainer)
+    out = tmp_path / "ctrl_c"
+    assert train.main(["--config", str(run_dir / "tiny.yaml"), "--out", str(out), "--no-progress",
+                       "--set", "total_steps=640"]) == 0
+    assert "interrupted at env step 64" in capsys.readouterr().out
+    assert (out / "checkpoints" / "64").is_dir() and (out / "policy" / "params.msgpack").is_file()
+    monkeypatch.setattr(tr, "make_trainer", make)
+    assert train.main(["--config", str(run_dir / "tiny.yaml"), "--out", str(out), "--no-progress", "--resume",
+                       "--set", "total_steps=128"]) == 0
+    assert "resumed from" in capsys.readouterr().out and (out / "checkpoints" / "128").is_dir()
 
 
 def _load_failure_modes():

@@ -4,18 +4,25 @@ A demonstration is made in three steps:
 
 1. :func:`plan_references` samples lots from the env's own generator (a key the evaluation never
    uses) and plans each with :func:`jaxpark.planners.hybrid_astar.plan` on the host (~30 ms a
-   lot). The planner's trajectory is a reference, not yet env experience: it follows exact arcs.
-2. :func:`track` drives each lot in the env (``jax.vmap`` over lots, ``lax.scan`` over steps)
-   with a feedback tracker that, at step ``k``, picks the speed that reaches reference sample
-   ``k + 1`` along the current heading and the steering that turns to its heading (plus a small
-   correction of the lateral offset); with an action repeat ``r`` it picks, every ``r`` steps,
-   the held action that reaches sample ``k + r``. Every transition is therefore a real env transition with its
-   noisy observation and reward. ``quantize`` maps each action onto an action set first (DQN's grid).
+   lot) under a node budget (:func:`planner_config`: ``max_expansions`` only, no clock, so the
+   same config plans the same demonstrations on any machine). The planner's trajectory is a
+   reference, not yet env experience: it follows exact arcs.
+2. :func:`track` drives each lot through the decision loop (:func:`jaxpark.decisions.run_episode`
+   with the tracker as the policy; ``jax.vmap`` over lots): at env step ``k`` the tracker picks
+   the held action that reaches reference sample ``k + r`` (``r`` the action repeat) along the
+   current heading and turns to the chord's heading (plus a small correction of the lateral
+   offset). Every transition is therefore a real env transition with its noisy observation and
+   reward, shield included. ``quantize`` maps each action onto an action set first (DQN's grid).
 3. :func:`demo_transitions` keeps the transitions of the lots the tracker parked (strict success)
    as a flat dict of arrays, the same fields the replay buffer stores.
 
-The trainer (:mod:`jaxpark.agents.sac`) mixes a share of demonstration rows into every batch and
-adds a behaviour-cloning term on them (see ``DemoConfig``).
+:func:`plan_demos` does all three for a training config. The trainer
+(:mod:`jaxpark.agents.trainer`) mixes a share of demonstration rows into every batch, the
+algorithms add an imitation term on them, and the curriculum starts episodes along them.
+
+Why ``curvature_scale = 0.9``: on a full-lock arc the tracker has no steering left to correct
+the half-step heading lag of the Euler model and drifts ~6 cm per arc (measured: 75 % of
+perpendicular lots parked at 1.0, 100 % at 0.9 with a 5 mm worst tracking error).
 """
 
 from __future__ import annotations
@@ -32,30 +39,31 @@ from flax import struct
 
 from jaxpark import geometry
 from jaxpark.agents import replay as rb
+from jaxpark.agents.config import DemoConfig, TrainConfig
 from jaxpark.cases import Case, stack_cases, unstack_cases
-from jaxpark.env import EnvParams, _observed, advance_held, reset_to, sample_lot
+from jaxpark.env import EnvParams, make_params, reset_to, sample_lot
+from jaxpark.decisions import run_episode
 from jaxpark.vehicle import Car
 
 #: Key salt of the demonstration lots (the evaluation draws from other keys).
 DEMO_SALT = 0xDE30
 
 
-def _demo_planner():
-    from jaxpark.planners.hybrid_astar import HybridAStarConfig
-    # 90 % of the curvature limit: on a full-lock arc the tracker has no steering left to correct
-    # the half-step heading lag of the Euler model, and drifts ~6 cm per arc (measured: 75 % of
-    # perpendicular lots parked at 1.0, 100 % at 0.9 with a 5 mm worst tracking error).
-    return HybridAStarConfig(curvature_scale=0.9)
+def planner_config(config: DemoConfig = DemoConfig()):
+    """The Hybrid A* config of the demonstrations: the node budget ``config.max_expansions`` and
+    no clock limit (:func:`jaxpark.planners.hybrid_astar.node_budget_config`), within
+    ``config.curvature_scale`` of the curvature limit."""
+    from jaxpark.planners.hybrid_astar import node_budget_config
+
+    return node_budget_config(curvature_scale=config.curvature_scale, max_expansions=config.max_expansions)
 
 
-DEMO_PLANNER = _demo_planner()
-
-
-def plan_references(params: EnvParams, n_lots: int, seed: int, planner_config=None, max_steps: int = 600,
+def plan_references(params: EnvParams, n_lots: int, seed: int, planner=None, max_steps: int = 600,
                     progress: Callable | None = None):
     """Plans ``n_lots`` fresh lots of ``params.scenario``.
 
-    Returns ``(cases, refs, lengths, stats)``: the planned lots (a stacked :class:`Case` of the
+    ``planner`` is a :class:`~jaxpark.planners.hybrid_astar.HybridAStarConfig` (default:
+    :func:`planner_config`). Returns ``(cases, refs, lengths, stats)``: the planned lots (a stacked :class:`Case` of the
     solved ones), ``refs f32[n, max_steps, 4]`` (rear-axle ``x, y, yaw`` and ``steer`` of each
     reference sample, the last sample repeated to the end), ``lengths int32[n]`` and a dict of
     planning statistics. Lots the planner does not solve, or whose plan is longer than
@@ -63,8 +71,8 @@ def plan_references(params: EnvParams, n_lots: int, seed: int, planner_config=No
     """
     from jaxpark.planners import hybrid_astar
 
-    if planner_config is None:
-        planner_config = DEMO_PLANNER
+    if planner is None:
+        planner = planner_config()
     if n_lots < 1:
         raise ValueError(f"n_lots must be >= 1, got {n_lots}")
     keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), DEMO_SALT), n_lots)
@@ -75,7 +83,7 @@ def plan_references(params: EnvParams, n_lots: int, seed: int, planner_config=No
     unsolved = too_long = 0
     t0 = time.perf_counter()
     for i, case in enumerate(lots):
-        traj = hybrid_astar.plan(case, planner_config)
+        traj = hybrid_astar.plan(case, planner)
         times.append(traj.time_s)
         if progress is not None:
             progress(i + 1, n_lots)
@@ -125,38 +133,29 @@ def tracker_action(car, vehicle, target, after, dt, max_speed, max_accel, latera
     return jnp.stack([jnp.clip(steer / car.max_steer, -1.0, 1.0), throttle])
 
 
-def track(params: EnvParams, case: Case, ref, length, key, n_steps: int, quantize: Callable | None = None,
+def track(params: EnvParams, case: Case, ref, length, key, max_steps: int, quantize: Callable | None = None,
           repeat: int = 1):
-    """Drives one lot along its reference for ``n_steps`` decisions of ``repeat`` env steps each
-    (stopping at done; each action is held ``repeat`` steps, as ``TrainConfig.action_repeat``).
+    """Drives one lot along its reference through the decision loop
+    (:func:`jaxpark.decisions.run_episode`, the tracker as the policy, each action held ``repeat``
+    env steps as ``TrainConfig.action_repeat``) for at most ``max_steps`` env steps.
 
-    Returns a dict of per-decision arrays (``obs``, ``action``, ``reward`` (summed over the held
-    steps), ``next_obs``, ``terminated``, ``valid``: the decision was taken from a running state,
-    ``pose``: the vehicle's ``x, y, yaw, v, steer`` before it) and ``success`` (strict).
+    Returns ``(transitions, success)``: the episode's per-decision arrays (``obs``, ``action`` as
+    applied (quantized), ``reward`` summed over the held steps, ``next_obs``, ``terminated``,
+    ``valid``: the row holds a decision, ``pose``: the vehicle's ``x, y, yaw, v, steer`` before
+    it) and whether it parked (strict).
     """
-    state = reset_to(params, case, key)
-
-    def body(st, k):
+    def act(st):
         i = st.info["steps"]
         target, after = ref[jnp.minimum(i + repeat, length - 1)], ref[jnp.minimum(i + repeat + 1, length - 1)]
         action = tracker_action(st.case.car, st.vehicle, target, after, params.dt, params.max_speed, params.max_accel,
                                 repeat=repeat)
-        if quantize is not None:
-            action = quantize(action)
-        nxt = _observed(params, advance_held(params, st, action, repeat), jax.random.fold_in(st.key, k))
-        running = ~st.done
-        v = st.vehicle
-        row = {"obs": st.obs, "action": action, "reward": nxt.reward, "next_obs": nxt.obs,
-               "terminated": nxt.info["terminated"], "valid": running,
-               "pose": jnp.stack([v.x, v.y, v.yaw, v.v, v.steer])}
-        nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(running, a, b), nxt, st)
-        return nxt, row
+        return action if quantize is None else quantize(action)
 
-    final, rows = jax.lax.scan(body, state, jnp.arange(n_steps))
-    return rows, final.info["success"]
+    episode = run_episode(params, act, reset_to(params, case, key), repeat, max_steps, transitions=True)
+    return episode.transitions, episode.final.info["success"]
 
 
-def demo_transitions(params: EnvParams, n_lots: int, seed: int, planner_config=None, max_steps: int = 600,
+def demo_transitions(params: EnvParams, n_lots: int, seed: int, planner=None, max_steps: int = 600,
                      quantize: Callable | None = None, progress: Callable | None = None, repeat: int = 1):
     """Demonstration transitions of the parked lots: ``(data, lots, stats)``.
 
@@ -165,8 +164,8 @@ def demo_transitions(params: EnvParams, n_lots: int, seed: int, planner_config=N
     (index into ``lots``, the stacked parked cases, NumPy) over the ``M`` transitions of the lots
     that the tracker parked; ``stats`` adds the tracking success to the planning statistics.
     """
-    cases, refs, lengths, stats = plan_references(params, n_lots, seed, planner_config, max_steps, progress)
-    n_steps = -(-(int(lengths.max()) + 20) // repeat)
+    cases, refs, lengths, stats = plan_references(params, n_lots, seed, planner, max_steps, progress)
+    n_steps = repeat * -(-(int(lengths.max()) + 20) // repeat)   # env steps: the longest plan and 2 s
     keys = jax.random.split(jax.random.PRNGKey(seed + 1), len(lengths))
     run = jax.jit(jax.vmap(lambda c, r, l, k: track(params, c, r, l, k, n_steps, quantize, repeat)))
     rows, success = jax.device_get(run(cases, jnp.asarray(refs), jnp.asarray(lengths), keys))
@@ -195,19 +194,17 @@ class Demos:
     count: jnp.ndarray       # int32[K]: rows of each lot
 
 
-def build_demos(params: EnvParams, config, stored_action: Callable | None = None, quantize: Callable | None = None,
-                obs_dtype="float16", progress: Callable | None = None, repeat: int = 1):
-    """A :class:`Demos` for ``config`` (a :class:`~jaxpark.agents.DemoConfig`) and its statistics,
-    tracked with each action held ``repeat`` env steps (the agent's ``action_repeat``).
+def build_demos(params: EnvParams, config: DemoConfig, stored_action: Callable | None = None,
+                quantize: Callable | None = None, obs_dtype="float16", progress: Callable | None = None,
+                repeat: int = 1):
+    """A :class:`Demos` for ``config`` and its statistics, tracked with each action held
+    ``repeat`` env steps (the agent's ``action_repeat``).
 
     ``quantize`` maps a tracker action onto the agent's action set before it is applied;
     ``stored_action`` maps the applied action to what the buffer stores (DQN: a grid index).
     """
-    from jaxpark.planners.hybrid_astar import HybridAStarConfig
-
-    planner = HybridAStarConfig(curvature_scale=config.curvature_scale)
-    data, lots, stats = demo_transitions(params, config.n_lots, config.seed, planner, config.max_plan_steps,
-                                         quantize, progress, repeat)
+    data, lots, stats = demo_transitions(params, config.n_lots, config.seed, planner_config(config),
+                                         config.max_plan_steps, quantize, progress, repeat)
     action = data["action"] if stored_action is None else np.asarray(stored_action(jnp.asarray(data["action"])))
     rows = {"obs": data["obs"], "action": action, "reward": data["reward"], "next_obs": data["next_obs"],
             "terminated": data["terminated"], "valid": data["valid"]}
@@ -221,13 +218,24 @@ def build_demos(params: EnvParams, config, stored_action: Callable | None = None
     return demos, stats
 
 
+def plan_demos(config: TrainConfig, progress: Callable | None = None):
+    """``(Demos, stats)`` of a training config: ``config.demos`` planned on ``config.env``'s lots,
+    tracked with its ``action_repeat`` and its algorithm's action set
+    (:attr:`~jaxpark.agents.core.Algorithm.demo_actions`); ``progress(done, total)`` after each lot."""
+    from jaxpark.agents.core import make_algorithm
+
+    algo = make_algorithm(config)
+    quantize, store = algo.demo_actions if algo.demo_actions is not None else (None, None)
+    return build_demos(make_params(config.env), config.demos, store, quantize, config.obs_dtype, progress,
+                       config.action_repeat)
+
+
 _CAR_FIELDS = ("length", "width", "wheelbase", "rear_overhang", "max_steer")
 _CASE_FIELDS = ("lot", "start", "spot", "obstacles", "obstacle_mask", "moving", "moving_mask")
 
 
 def save_demos(path, demos: Demos) -> None:
-    """Writes ``demos`` to an ``.npz`` file (so a resumed run reuses them instead of re-planning:
-    the planner's CPU-time limit makes a re-plan differ slightly on a loaded machine)."""
+    """Writes ``demos`` to an ``.npz`` file (a resumed run reuses them instead of planning again)."""
     host = jax.device_get(demos)
     arrays = {f"buffer.{k}": v for k, v in host.buffer.data.items()}
     arrays.update({"pose": host.pose, "first": host.first, "count": host.count})
@@ -265,6 +273,5 @@ def demo_start(demos: Demos, key, level):
     return case, demos.pose[row]
 
 
-__all__ = ["plan_references", "tracker_action", "track", "demo_transitions", "Demos", "build_demos", "demo_start",
-           "save_demos", "load_demos",
-           "DEMO_SALT", "DEMO_PLANNER"]
+__all__ = ["planner_config", "plan_references", "tracker_action", "track", "demo_transitions", "Demos", "build_demos",
+           "plan_demos", "demo_start", "save_demos", "load_demos", "DEMO_SALT"]

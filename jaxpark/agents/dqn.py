@@ -1,9 +1,9 @@
 """DQN (Mnih et al. 2015) and Double DQN (van Hasselt et al. 2016) on a discretised action grid.
 
-The paper compares SAC with DQN and DDQN; both value-based agents here plug into the shared
-off-policy trainer of :mod:`jaxpark.agents.sac` (same collection loop, replay buffer, reverse
-curriculum, checkpoints, CLI, evaluation) as :class:`~jaxpark.agents.sac.Algorithm` s registered
-as ``"dqn"`` and ``"ddqn"``. Their keys live in ``TrainConfig.dqn`` (:class:`jaxpark.agents.DQNConfig`).
+The paper compares SAC with DQN and DDQN; both value-based agents are
+:class:`~jaxpark.agents.core.Algorithm` s (``algo: dqn`` / ``algo: ddqn``) trained by the shared
+trainer (:mod:`jaxpark.agents.trainer`). Their keys live in ``config.dqn``
+(:class:`~jaxpark.agents.config.DQNConfig`).
 
 Action set. The env's continuous ``(steer, throttle)`` in [-1, 1]^2 is replaced by the grid
 ``steer_bins x throttle_bins``, index ``i -> (steer_bins[i // T], throttle_bins[i % T])``
@@ -17,44 +17,51 @@ exactly and full reverse is in the set. Full lock (+-30 deg) is needed for the t
 multiply the output layer and the exploration problem.
 
 Exploration. epsilon-greedy: with probability ``eps`` a uniform random index, otherwise
-``argmax_a Q(s, a)``. ``eps`` follows :func:`epsilon` over env steps *after* ``learning_starts``
-(before that the trainer asks for uniform actions). The trainer's ``explore`` sees only the agent,
-not the env-step count, so the agent keeps a gradient-step counter (``opt_states["grad_steps"]``,
-checkpointed with the rest); since every collection step after ``learning_starts`` makes exactly
-``updates_per_step`` gradient steps on ``num_envs`` env steps, the env steps since learning began
-are ``grad_steps // updates_per_step * num_envs * action_repeat`` exactly.
+``argmax_a Q(s, a)``; ``eps`` falls linearly from ``eps_start`` to ``eps_end`` over
+``eps_decay_steps`` env steps *after* ``learning_starts`` (before that the trainer asks for uniform
+actions). ``explore`` sees only the agent, so the agent keeps a gradient-step counter
+(``DQNState.grad_steps``, checkpointed with the rest); every collection step after
+``learning_starts`` makes exactly ``updates_per_step`` gradient steps on ``num_envs *
+action_repeat`` env steps, so the env steps since learning began follow from it exactly.
 
 Learning. One gradient step on a batch ``(s, a, r, s', terminated, valid)``::
 
     DQN:   y = r + gamma * (1 - terminated) * max_a' Q_target(s', a')
     DDQN:  y = r + gamma * (1 - terminated) * Q_target(s', argmax_a' Q_online(s', a'))
-    L = mean_w loss(Q_online(s, a) - y)                       loss: Huber(delta) or 1/2 x^2
+    L = mean_w Huber_delta(Q_online(s, a) - y)
 
-With ``config.n_step > 1`` the replay rows carry m-step returns and ``gamma`` becomes their
-``gamma ** m`` (:func:`jaxpark.agents.replay.sample_n_step`).
-Termination (success or collision) stops the bootstrap, truncation at ``max_steps`` does not
-(the trainer stores ``terminated``, not ``done``); rows flagged ``valid = False`` (the reset
-transitions) are weighed out. The target net is copied every ``target_period`` gradient steps
-(``target_update = "hard"``) or Polyak-averaged with ``tau`` (``"polyak"``). The Q network is the
-shared MLP (``hidden``, paper: 3 x 256 ReLU) with ``|A|`` outputs; Adam with global-norm clipping.
+With m-step rows ``gamma`` becomes their ``discount = gamma ** m``. Termination (success or
+collision) stops the bootstrap, truncation at ``max_steps`` does not; rows flagged ``valid =
+False`` (the reset transitions) are weighed out. The target net is copied every
+``target_period`` gradient steps. With demonstrations the loss gains DQfD's large-margin term
+on the demonstration rows (:func:`margin_loss`, ``dqn.margin``, weight ``bc_weight``). The Q
+network is the shared MLP (``hidden``) with ``|A|`` outputs; Adam with global-norm clipping.
 
-What a shipped policy keeps (``export``) is the online Q network's params; ``policy(config)``
-maps ``obs -> grid[argmax Q]`` (deterministic, jittable, any leading batch shape).
+A shipped policy keeps the online Q network's params; ``policy`` maps ``obs -> grid[argmax Q]``.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import optax
+from flax import struct
 
-from jaxpark.agents import DQNConfig, TrainConfig, steps_per_iteration
+from jaxpark.agents.config import DQNConfig, TrainConfig, steps_per_iteration
+from jaxpark.agents.core import Algorithm, adam, wmean
 from jaxpark.agents.networks import MLP
-from jaxpark.agents.sac import ACTION_DIM, Algorithm
 
-SCHEDULES = ("linear", "exponential")
-TARGET_UPDATES = ("hard", "polyak")
-LOSSES = ("huber", "mse")
+
+@struct.dataclass
+class DQNState:
+    """A DQN agent: the online and target Q networks, the optimiser state, the gradient-step counter."""
+
+    q: Any
+    target_q: Any
+    opt: Any
+    grad_steps: jnp.ndarray      # int32[]: gradient steps taken (epsilon and target copies follow it)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -94,12 +101,6 @@ def check_config(dqn: DQNConfig) -> None:
         raise ValueError("dqn.steer_bins and dqn.throttle_bins must not be empty")
     if any(not -1.0 <= b <= 1.0 for b in bins):
         raise ValueError(f"dqn action bins must lie in [-1, 1], got {bins}")
-    if dqn.eps_schedule not in SCHEDULES:
-        raise ValueError(f"dqn.eps_schedule must be one of {SCHEDULES}, got {dqn.eps_schedule!r}")
-    if dqn.target_update not in TARGET_UPDATES:
-        raise ValueError(f"dqn.target_update must be one of {TARGET_UPDATES}, got {dqn.target_update!r}")
-    if dqn.loss not in LOSSES:
-        raise ValueError(f"dqn.loss must be one of {LOSSES}, got {dqn.loss!r}")
     if dqn.target_period < 1:
         raise ValueError(f"dqn.target_period must be >= 1, got {dqn.target_period}")
 
@@ -110,8 +111,6 @@ def check_config(dqn: DQNConfig) -> None:
 def epsilon(dqn: DQNConfig, steps):
     """epsilon after ``steps`` env steps of learning (``f32[]``; ``steps`` may be traced)."""
     frac = jnp.clip(jnp.asarray(steps, jnp.float32) / max(dqn.eps_decay_steps, 1), 0.0, 1.0)
-    if dqn.eps_schedule == "exponential":
-        return dqn.eps_end + (dqn.eps_start - dqn.eps_end) * (0.01 ** frac)
     return dqn.eps_start + (dqn.eps_end - dqn.eps_start) * frac
 
 
@@ -133,12 +132,6 @@ def q_target(reward, terminated, next_q_target, next_q_online, gamma, double: bo
     return reward + gamma * (1.0 - terminated.astype(jnp.float32)) * boot
 
 
-def td_loss(dqn: DQNConfig, td):
-    if dqn.loss == "huber":
-        return optax.huber_loss(td, delta=dqn.huber_delta)
-    return 0.5 * td ** 2
-
-
 def margin_loss(q_all, action, margin: float):
     """DQfD's large-margin loss ``max_a (Q(s, a) + margin [a != a_E]) - Q(s, a_E)`` per row
     (``q_all f32[B, K]``, demonstrated ``action int32[B]``): zero once ``a_E`` leads by ``margin``."""
@@ -148,118 +141,80 @@ def margin_loss(q_all, action, margin: float):
     return jnp.max(q_all + bonus, axis=-1) - q_e
 
 
-def demo_actions(config: TrainConfig):
-    """Demonstrations for DQN: the tracker's action snapped to the nearest grid action (so the
-    applied action is one the agent can take), stored as its grid index."""
-    dqn = config.dqn
+def demo_actions(dqn: DQNConfig):
+    """Demonstrations for DQN: ``(quantize, store)``, the tracker's action snapped to the nearest
+    grid action (so the applied action is one the agent can take), stored as its grid index."""
     return (lambda a: index_to_action(dqn, action_to_index(dqn, a))), (lambda a: action_to_index(dqn, a))
 
 
-def _wmean(x, w):
-    return jnp.sum(x * w) / jnp.maximum(jnp.sum(w), 1.0)
-
-
-def _net(config: TrainConfig):
+def network(config: TrainConfig) -> MLP:
     return MLP(tuple(config.hidden), n_actions(config.dqn))
 
 
-def _optimizer(config: TrainConfig):
-    return optax.chain(optax.clip_by_global_norm(config.grad_clip), optax.adam(config.dqn.lr))
-
-
 # ---------------------------------------------------------------------------------------------
-# The Algorithm functions.
+# The algorithm.
 
-def dqn_init(config: TrainConfig, key, obs_dim: int, action_dim: int = ACTION_DIM):
-    check_config(config.dqn)
-    params = {"q": _net(config).init(key, jnp.zeros((1, obs_dim), jnp.float32))}
-    return {"params": params, "target_params": {"q": params["q"]},
-            "opt_states": {"q": _optimizer(config).init(params["q"]), "grad_steps": jnp.zeros((), jnp.int32)},
-            # The trainer's state has a log_alpha slot (SAC's temperature); DQN leaves it at 0.
-            "log_alpha": jnp.zeros((), jnp.float32)}
+def make_dqn(config: TrainConfig) -> Algorithm:
+    """The DQN (``algo: dqn``) or Double DQN (``algo: ddqn``) :class:`~jaxpark.agents.core.Algorithm`
+    of ``config``; the network and the optimiser are built here, once."""
+    dqn = config.dqn
+    check_config(dqn)
+    double = config.algo == "ddqn"
+    net = network(config)
+    tx = adam(dqn.lr, config.grad_clip)
+    grid = action_grid(dqn)
+    n = n_actions(dqn)
 
+    def init(key, obs_dim: int) -> DQNState:
+        q = net.init(key, jnp.zeros((1, obs_dim), jnp.float32))
+        return DQNState(q=q, target_q=q, opt=tx.init(q), grad_steps=jnp.zeros((), jnp.int32))
 
-def dqn_explore(config: TrainConfig, agent, obs, key, uniform):
-    """epsilon-greedy grid indices (uniform ones while ``uniform``) and their env actions."""
-    k_coin, k_rand = jax.random.split(key)
-    q = _net(config).apply(agent["params"]["q"], obs)
-    greedy = jnp.argmax(q, axis=-1).astype(jnp.int32)
-    random = jax.random.randint(k_rand, greedy.shape, 0, n_actions(config.dqn), jnp.int32)
-    eps = epsilon(config.dqn, learning_env_steps(config, agent["opt_states"]["grad_steps"]))
-    explore = uniform | (jax.random.uniform(k_coin, greedy.shape) < eps)
-    index = jnp.where(explore, random, greedy)
-    return index_to_action(config.dqn, index), index
+    def explore(agent: DQNState, obs, key, uniform):
+        """epsilon-greedy grid indices (uniform ones while ``uniform``) and their env actions."""
+        k_coin, k_rand = jax.random.split(key)
+        greedy = jnp.argmax(net.apply(agent.q, obs), axis=-1).astype(jnp.int32)
+        random = jax.random.randint(k_rand, greedy.shape, 0, n, jnp.int32)
+        eps = epsilon(dqn, learning_env_steps(config, agent.grad_steps))
+        index = jnp.where(uniform | (jax.random.uniform(k_coin, greedy.shape) < eps), random, greedy)
+        return grid[index], index
 
-
-def make_update(double: bool | None):
-    """``update(config, agent, batch, key)``; ``double=None`` reads ``config.dqn.double``."""
-
-    def update(config: TrainConfig, agent, batch, key):
+    def update(agent: DQNState, batch, key):
         del key
-        dqn = config.dqn
-        use_double = dqn.double if double is None else double
-        net = _net(config)
-        params, target, opt = agent["params"], agent["target_params"], agent["opt_states"]
         w = batch["valid"].astype(jnp.float32)
-        next_t = net.apply(target["q"], batch["next_obs"])
-        next_o = net.apply(params["q"], batch["next_obs"]) if use_double else next_t
+        next_t = net.apply(agent.target_q, batch["next_obs"])
+        next_o = net.apply(agent.q, batch["next_obs"]) if double else next_t
         y = jax.lax.stop_gradient(q_target(batch["reward"], batch["terminated"], next_t, next_o,
-                                           batch.get("discount", config.gamma), use_double))
+                                           batch.get("discount", config.gamma), double))
         action = batch["action"].astype(jnp.int32)
 
         def loss_fn(q_params):
             q_all = net.apply(q_params, batch["obs"])
             q = jnp.take_along_axis(q_all, action[:, None], axis=-1)[:, 0]
-            loss = _wmean(td_loss(dqn, q - y), w)
+            loss = wmean(optax.huber_loss(q - y, delta=dqn.huber_delta), w)
             if "demo" in batch:  # DQfD large-margin loss on the demonstration rows
-                loss = loss + batch["bc_weight"] * _wmean(margin_loss(q_all, action, config.demos.margin),
-                                                          w * batch["demo"].astype(jnp.float32))
+                loss = loss + batch["bc_weight"] * wmean(margin_loss(q_all, action, dqn.margin),
+                                                         w * batch["demo"].astype(jnp.float32))
             return loss, (q, q_all)
 
-        (loss, (q, q_all)), grads = jax.value_and_grad(loss_fn, has_aux=True)(params["q"])
-        updates, opt_q = _optimizer(config).update(grads, opt["q"], params["q"])
-        new_q = optax.apply_updates(params["q"], updates)
-        steps = opt["grad_steps"] + 1
-        if dqn.target_update == "polyak":
-            new_target = optax.incremental_update(new_q, target["q"], config.tau)
-        else:
-            copy = (steps % dqn.target_period) == 0
-            new_target = jax.tree_util.tree_map(lambda n, t: jnp.where(copy, n, t), new_q, target["q"])
-        metrics = {"q_loss": loss, "q": _wmean(q, w), "target": _wmean(y, w),
-                   "q_max": _wmean(jnp.max(q_all, axis=-1), w),
+        (loss, (q, q_all)), grads = jax.value_and_grad(loss_fn, has_aux=True)(agent.q)
+        updates, opt = tx.update(grads, agent.opt, agent.q)
+        new_q = optax.apply_updates(agent.q, updates)
+        steps = agent.grad_steps + 1
+        copy = (steps % dqn.target_period) == 0
+        target = jax.tree_util.tree_map(lambda a, b: jnp.where(copy, a, b), new_q, agent.target_q)
+        metrics = {"q_loss": loss, "q": wmean(q, w), "target": wmean(y, w),
+                   "q_max": wmean(jnp.max(q_all, axis=-1), w),
                    "epsilon": epsilon(dqn, learning_env_steps(config, steps))}
-        return {"params": {"q": new_q}, "target_params": {"q": new_target},
-                "opt_states": {"q": opt_q, "grad_steps": steps}, "log_alpha": agent["log_alpha"]}, metrics
+        return DQNState(q=new_q, target_q=target, opt=opt, grad_steps=steps), metrics
 
-    return update
+    def policy(q_params, obs):
+        """``f32[..., 2]``: the grid action of ``argmax Q`` (any leading batch shape)."""
+        return grid[jnp.argmax(net.apply(q_params, jnp.asarray(obs, jnp.float32)), axis=-1)]
 
-
-def dqn_policy(config: TrainConfig):
-    """``act(q_params, obs f32[..., D]) -> f32[..., 2]``: the grid action of ``argmax Q``."""
-    net = _net(config)
-    grid = action_grid(config.dqn)
-
-    def act(q_params, obs):
-        q = net.apply(q_params, jnp.asarray(obs, jnp.float32))
-        return grid[jnp.argmax(q, axis=-1)]
-
-    return act
+    return Algorithm(name=config.algo, init=init, explore=explore, update=update, policy=policy,
+                     export=lambda agent: agent.q, stored_action=jnp.zeros((), jnp.int32),
+                     demo_actions=demo_actions(dqn))
 
 
-def _stored_action(action_dim):
-    del action_dim
-    return jnp.zeros((), jnp.int32)
-
-
-def _export(agent):
-    return agent["params"]["q"]
-
-
-DQN = Algorithm(name="dqn", init=dqn_init, explore=dqn_explore, update=make_update(None), policy=dqn_policy,
-                export=_export, stored_action=_stored_action, demo_actions=demo_actions)
-DDQN = Algorithm(name="ddqn", init=dqn_init, explore=dqn_explore, update=make_update(True), policy=dqn_policy,
-                 export=_export, stored_action=_stored_action, demo_actions=demo_actions)
-
-__all__ = ["DQN", "DDQN", "DQNConfig", "action_grid", "n_actions", "index_to_action", "action_to_index",
-           "epsilon", "learning_env_steps", "q_target", "td_loss", "make_update", "check_config",
-           "margin_loss", "demo_actions"]
+__all__ = ["DQNState", "make_dqn", "action_grid", "n_actions", "index_to_action", "action_to_index", "epsilon",
+           "learning_env_steps", "q_target", "margin_loss", "check_config", "demo_actions", "network"]

@@ -1,0 +1,175 @@
+"""The training config: what ``configs/*.yaml`` hold (``load_config(TrainConfig, path)``).
+
+:class:`TrainConfig` keeps what every algorithm shares (budget, batch, replay, decisions,
+network size, logging) and nests the groups:
+
+- ``env``: :class:`jaxpark.env.EnvConfig` (sensors, shield, reward, the scenario);
+- ``demos``: :class:`DemoConfig` (Hybrid A* demonstrations);
+- ``curriculum``: :class:`CurriculumConfig` (reverse curriculum of start poses);
+- ``sac``: :class:`SACConfig`, only with ``algo: sac``;
+- ``dqn``: :class:`DQNConfig`, only with ``algo: dqn`` or ``ddqn``.
+
+An algorithm's group is filled with its defaults when the file has none; a group of another
+algorithm is refused, so a DQN config carries no SAC keys. The comment on each field's line is
+its documentation (``python -m jaxpark.train --help`` prints them all, see
+:func:`jaxpark.config.describe`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from jaxpark.config import ConfigError
+from jaxpark.env import EnvConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class SACConfig:
+    """Soft Actor-Critic keys (``config.sac``; see :mod:`jaxpark.agents.sac`)."""
+
+    actor_lr: float = 3e-4              # Adam learning rate of the actor
+    critic_lr: float = 3e-4             # Adam learning rate of the twin critics
+    alpha_lr: float = 3e-4              # Adam learning rate of log alpha, the entropy temperature
+    init_alpha: float = 0.1             # entropy temperature alpha at the start
+    target_entropy: float | None = None  # entropy alpha is tuned toward; null: -|A| = -2
+    tau: float = 0.05                   # Polyak rate of the target critics per gradient step
+    policy_avg: float = 0.0             # Polyak rate of the averaged actor that is evaluated and
+                                        # shipped (a mean of the first 1/rate actors, then an EMA); 0: off
+
+
+@dataclasses.dataclass(frozen=True)
+class DQNConfig:
+    """DQN / Double DQN keys (``config.dqn``; see :mod:`jaxpark.agents.dqn`). Index ``i`` of the
+    action grid is steer ``steer_bins[i // len(throttle_bins)]``, throttle ``throttle_bins[i % len(throttle_bins)]``."""
+
+    steer_bins: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)  # steering levels of the action grid, in [-1, 1]
+    throttle_bins: tuple[float, ...] = (-1.0, 0.0, 1.0)        # throttle levels of the action grid, in [-1, 1]
+    lr: float = 3e-4                    # Adam learning rate of the Q network
+    eps_start: float = 1.0              # exploration epsilon when learning starts
+    eps_end: float = 0.05               # epsilon after eps_decay_steps
+    eps_decay_steps: int = 200_000      # env steps after learning_starts over which epsilon falls linearly
+    target_period: int = 1_000          # gradient steps between copies of the Q network into its target
+    huber_delta: float = 1.0            # Huber loss of the TD error: quadratic below, linear above this
+    margin: float = 0.8                 # with demos: DQfD large margin of a demonstrated action's Q over the others
+
+
+@dataclasses.dataclass(frozen=True)
+class CurriculumConfig:
+    """Reverse curriculum of start poses (:mod:`jaxpark.agents.curriculum`).
+
+    With probability ``p_generator`` (from ``p_generator_min`` at level 0 to ``p_generator_max``
+    at level 1) an episode starts at the scenario generator's start; otherwise at the end of a
+    random collision-free drive *out of* the parked pose of ``walk_min + U * level * (walk_max -
+    walk_min)`` metres (or, with ``demos.starts``, at a demonstration state ``U * level`` of the
+    way back from its end). The level starts at 0 and moves by ``level_step`` per collection step
+    while the success EMA of those episodes is above ``up_threshold`` (up) or below
+    ``down_threshold`` (down).
+    """
+
+    enabled: bool = True                # start episodes from the curriculum (else the scenario's own starts)
+    walk_min: float = 0.5               # m, drive out of the parked pose at level 0
+    walk_max: float = 14.0              # m, longest drive, at level 1
+    level_step: float = 0.0005          # level change per collection step
+    up_threshold: float = 0.6           # the level rises while the curriculum starts' success EMA is above this
+    down_threshold: float = 0.3         # ... and falls while it is below this
+    ema: float = 0.02                   # rate of that success EMA per finished curriculum episode
+    p_generator_min: float = 0.1        # share of episodes from the scenario's own start at level 0
+    p_generator_max: float = 0.5        # ... at level 1
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoConfig:
+    """Hybrid A* demonstrations (:mod:`jaxpark.agents.demos`).
+
+    ``n_lots`` training lots (key ``seed``, never an evaluation key) are planned under a node
+    budget (no clock, so the same plans on any machine) and driven through the env by a tracker;
+    the transitions of the parked ones form a fixed demonstration buffer. Then ``pretrain_steps``
+    gradient steps on demonstration-only batches; every batch holds ``batch_share`` of
+    demonstration rows, with an imitation term of weight ``bc_weight`` falling linearly to
+    ``bc_weight_end`` over ``bc_decay_steps`` env steps (SAC: squared error of the mean action;
+    DQN: the large-margin loss, ``dqn.margin``).
+    """
+
+    enabled: bool = False               # plan demonstrations of training lots and learn from them
+    n_lots: int = 1000                  # training lots planned with Hybrid A*
+    seed: int = 1                       # key of the demonstration lots (the evaluation never draws it)
+    curvature_scale: float = 0.9        # plan within this share of the curvature limit (tracking headroom)
+    max_expansions: int = 20_000        # Hybrid A* node budget per lot (the only limit of the search)
+    max_plan_steps: int = 600           # plans longer than this many dt samples are dropped
+    pretrain_steps: int = 5000          # gradient steps on demonstration-only batches before collection
+    batch_share: float = 0.25           # share of every batch drawn from the demonstrations
+    bc_weight: float = 1.0              # weight of the imitation term at the start
+    bc_weight_end: float = 0.1          # ... after bc_decay_steps env steps
+    bc_decay_steps: int = 500_000       # env steps over which the imitation weight falls linearly
+    starts: bool = True                 # curriculum starts along the demonstrations instead of random drives
+
+
+#: The config group of each algorithm family (``TrainConfig.<group>``).
+ALGO_GROUPS = {"sac": "sac", "dqn": "dqn", "ddqn": "dqn"}
+_GROUP_TYPES = {"sac": SACConfig, "dqn": DQNConfig}
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """A training run: the algorithm, its budget and batches, logging, and the nested groups."""
+
+    algo: str = "sac"                   # algorithm: sac, dqn or ddqn (its keys: the group sac or dqn)
+    seed: int = 0                       # PRNG seed of the networks, the training lots and exploration
+    total_steps: int = 1_000_000        # env steps (one dt each, all lots together) the run trains for
+    num_envs: int = 64                  # lots collected from in parallel
+    batch_size: int = 128               # rows per gradient step
+    buffer_size: int = 200_000          # replay rows kept (one per lot per decision)
+    obs_dtype: str = "float16"          # storage dtype of observations in the replay buffer
+    learning_starts: int = 10_000       # env steps of uniform random actions before learning
+    updates_per_step: int = 8           # gradient steps per collection step (num_envs decisions)
+    action_repeat: int = 1              # env steps each action is held: one decision every action_repeat * dt
+    n_step: int = 1                     # rewards summed per replay target (cut at episode ends)
+    gamma: float = 0.99                 # discount per decision
+    hidden: tuple[int, ...] = (256, 256, 256)  # hidden layer sizes of every network
+    grad_clip: float = 10.0             # global-norm clip of every gradient
+    log_every: int = 16_384             # env steps per jitted chunk (logging granularity)
+    eval_every: int = 65_536            # env steps between evaluations on fresh lots
+    eval_episodes: int = 64             # fresh lots per evaluation
+    checkpoint_every: int = 131_072     # env steps between checkpoints
+    keep_checkpoints: int = 2           # checkpoints kept (the newest)
+    env: EnvConfig = EnvConfig()        # the environment (jaxpark.env.EnvConfig)
+    demos: DemoConfig = DemoConfig()    # Hybrid A* demonstrations
+    curriculum: CurriculumConfig = CurriculumConfig()  # reverse curriculum of start poses
+    sac: SACConfig | None = None        # SAC keys (algo sac only)
+    dqn: DQNConfig | None = None        # DQN / DDQN keys (algo dqn or ddqn only)
+
+    def __post_init__(self):
+        group = ALGO_GROUPS.get(self.algo)
+        for name, cls in _GROUP_TYPES.items():
+            if name == group:
+                if getattr(self, name) is None:
+                    object.__setattr__(self, name, cls())
+            elif getattr(self, name) is not None:
+                hint = f"reads the {group} group" if group else "reads neither"
+                raise ConfigError(f"{name}: a {name} group in a config of algo {self.algo!r}, which {hint} "
+                                  f"(start from that algorithm's config, e.g. configs/{self.algo}.yaml)")
+
+
+def steps_per_iteration(config: TrainConfig) -> int:
+    """Env steps (``dt`` each, all lots together) of one collection step: ``num_envs * action_repeat``."""
+    return config.num_envs * config.action_repeat
+
+
+def check_train_config(config: TrainConfig) -> None:
+    """Raises ``ValueError`` naming the key of an impossible :class:`TrainConfig` value."""
+    for key in ("num_envs", "batch_size", "buffer_size", "action_repeat", "log_every", "eval_every", "checkpoint_every"):
+        if getattr(config, key) < 1:
+            raise ValueError(f"{key} must be >= 1, got {getattr(config, key)}")
+    if config.updates_per_step < 0:
+        raise ValueError(f"updates_per_step must be >= 0, got {config.updates_per_step}")
+    if config.n_step < 1:
+        raise ValueError(f"n_step must be >= 1, got {config.n_step}")
+    if config.n_step > 1 and config.buffer_size % config.num_envs:
+        raise ValueError(f"buffer_size ({config.buffer_size}) must be a multiple of num_envs ({config.num_envs}) "
+                         f"for n_step > 1: a lot's transitions sit num_envs rows apart")
+    if not 0.0 < config.gamma <= 1.0:
+        raise ValueError(f"gamma must be in (0, 1], got {config.gamma}")
+
+
+__all__ = ["TrainConfig", "SACConfig", "DQNConfig", "CurriculumConfig", "DemoConfig", "ALGO_GROUPS",
+           "steps_per_iteration", "check_train_config"]

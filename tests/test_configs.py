@@ -1,0 +1,70 @@
+"""The shipped configs/*.yaml: every one resolves and builds a trainer, and each resolved recipe
+equals the flat config of the same name before the nested groups (tests/data/configs_before.json)
+on every key that still exists."""
+
+import glob
+import json
+import os
+
+import pytest
+
+from jaxpark.agents import TrainConfig
+from jaxpark.agents.trainer import make_trainer
+from jaxpark.config import load_config, to_dict
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FILES = sorted(p for p in glob.glob(os.path.join(ROOT, "configs", "*.yaml")) if not p.endswith("hybrid_astar.yaml"))
+BEFORE = json.load(open(os.path.join(os.path.dirname(__file__), "data", "configs_before.json")))
+
+#: The flat keys that moved into an algorithm's group, and the ones removed (no shipped config
+#: used another value, no measurement backs them).
+SAC_KEYS = ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "target_entropy", "tau", "policy_avg")
+REMOVED = ("time_limit_s", "curriculum.level_init", "dqn.double", "dqn.eps_schedule", "dqn.target_update", "dqn.loss")
+
+
+def _flat(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v})
+    return out
+
+
+def _new_key(algo: str, key: str):
+    """Where a flat key of the old schema lives now (None: it is gone from this algorithm's config)."""
+    if key in REMOVED:
+        return None
+    if key in SAC_KEYS:
+        return f"sac.{key}" if algo == "sac" else None
+    if key == "demos.margin":
+        return "dqn.margin" if algo != "sac" else None
+    if key.startswith("dqn.") and algo == "sac":
+        return None
+    return key
+
+
+@pytest.mark.parametrize("path", FILES, ids=os.path.basename)
+def test_config_resolves_and_builds(path):
+    cfg = load_config(TrainConfig, path)
+    trainer = make_trainer(cfg)        # builds the algorithm and the jitted pieces, runs nothing
+    assert trainer.algo.name == cfg.algo and trainer.iters_per_chunk >= 1
+    group = "sac" if cfg.algo == "sac" else "dqn"
+    other = "dqn" if group == "sac" else "sac"
+    assert getattr(cfg, other) is None and other not in to_dict(cfg)
+    with open(path, encoding="utf-8") as f:
+        assert f"\n{other}:" not in f.read()
+
+
+@pytest.mark.parametrize("name", sorted(k for k in BEFORE if not k.startswith("_")))
+def test_config_equals_its_recipe_before_the_groups(name):
+    old = BEFORE[name]
+    new = _flat(json.loads(json.dumps(to_dict(load_config(TrainConfig, os.path.join(ROOT, "configs", f"{name}.yaml"))))))
+    moved = {_new_key(old["algo"], k): v for k, v in old.items() if _new_key(old["algo"], k) is not None}
+    assert {k: new.get(k, "<missing>") for k in moved} == moved
+    assert set(new) - set(moved) == {"demos.max_expansions"}    # the one new key: the planner's node budget
+
+
+def test_sac_mixed_recipe():
+    cfg = load_config(TrainConfig, os.path.join(ROOT, "configs", "sac_mixed.yaml"))
+    assert (cfg.n_step, cfg.sac.policy_avg, cfg.action_repeat, cfg.env.shield_rays) == (3, 1e-4, 3, 128)
+    assert (cfg.env.shield_substitute, cfg.env.lidar_reduce, cfg.env.reward.rs_progress) == ("nearest", "min", 1.0)
+    assert cfg.total_steps == 7768320 and cfg.hidden == (128, 128, 128) and cfg.demos.enabled
