@@ -14,7 +14,7 @@ rate, timeout rate and mean steps, next to the env steps and wall time each was 
   wall time come from their ``policy.json``). Policies trained for different step counts are
   flagged in the table (``budget`` column): compare equal budgets only.
 - ``--train``: trains each algorithm here from ``configs/{algo}_{scenario}.yaml`` (identical env,
-  curriculum, network, batch, buffer and replay ratio; see the config comments) for exactly
+  curriculum, network, batch, buffer and replay ratio: configs/common.yaml) for exactly
   ``--steps`` env steps (optionally also capped at ``--minutes`` of wall time each, reported),
   one after the other, then evaluates as above.
 """

@@ -8,7 +8,7 @@ import os
 
 import pytest
 
-from jaxpark.agents import TrainConfig
+from jaxpark.agents import TrainConfig, steps_per_iteration
 from jaxpark.agents.trainer import make_trainer
 from jaxpark.config import load_config, to_dict
 
@@ -46,7 +46,7 @@ def _new_key(algo: str, key: str):
 def test_config_resolves_and_builds(path):
     cfg = load_config(TrainConfig, path)
     trainer = make_trainer(cfg)        # builds the algorithm and the jitted pieces, runs nothing
-    assert trainer.algo.name == cfg.algo and trainer.iters_per_chunk >= 1
+    assert trainer.algo.name == cfg.algo and trainer.iters_per_chunk == cfg.log_every // steps_per_iteration(cfg)
     group = "sac" if cfg.algo == "sac" else "dqn"
     other = "dqn" if group == "sac" else "sac"
     assert getattr(cfg, other) is None and other not in to_dict(cfg)

@@ -27,7 +27,6 @@ perpendicular lots parked at 1.0, 100 % at 0.9 with a 5 mm worst tracking error)
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Callable
 
