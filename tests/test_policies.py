@@ -1,35 +1,48 @@
-"""The shipped policies: every policies/* loads under the nested training config and acts bit for
-bit as it did before the config migration (recorded in tests/data/policy_actions.json)."""
+"""Every shipped policy loads and parks on its scenario's 20 case files exactly as recorded.
 
-import json
+The recorded numbers are the README's "strict on 20 case files" column (``python -m
+jaxpark.evaluate --policy policies/X --cases cases/S.json``, seed 12345): a change to the
+simulator, the decision loop, the shield or the policy loader that moves a single case shows
+here. Each policy costs one compilation of its rollout (~10 s). That each policy also acts bit
+for bit as before is tests/test_policy_actions.py.
+"""
+
 import os
 
-import jax.numpy as jnp
-import numpy as np
 import pytest
 
+from jaxpark.cases import load_cases
+from jaxpark.evaluate import evaluate
 from jaxpark.policies import load_policy
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-RECORDED = json.load(open(os.path.join(os.path.dirname(__file__), "data", "policy_actions.json")))
-NAMES = sorted(os.listdir(os.path.join(ROOT, "policies")))
+
+#: policy -> (scenario, strict cases of 20), as recorded in README.md / docs/results.md.
+RECORDED = {
+    "sac_perpendicular": ("perpendicular", 19),
+    "sac_parallel": ("parallel", 18),
+    "sac_mixed": ("mixed", 14),
+    "dqn_perpendicular": ("perpendicular", 18),
+    "dqn_parallel": ("parallel", 14),
+    "dqn_mixed": ("mixed", 9),
+    "ddqn_perpendicular": ("perpendicular", 20),
+    "ddqn_parallel": ("parallel", 13),
+    "ddqn_mixed": ("mixed", 8),
+}
 
 
-def test_every_shipped_policy_is_recorded():
-    assert NAMES == sorted(k for k in RECORDED if not k.startswith("_"))
+def test_every_shipped_policy_has_a_recorded_parking_count():
+    shipped = sorted(d for d in os.listdir(os.path.join(ROOT, "policies"))
+                     if os.path.isfile(os.path.join(ROOT, "policies", d, "policy.json")))
+    assert shipped == sorted(RECORDED)
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_shipped_policy_acts_as_recorded(name):
+@pytest.mark.parametrize("name", sorted(RECORDED))
+def test_shipped_policy_parks_the_case_files_as_recorded(name):
+    scenario, strict = RECORDED[name]
     policy = load_policy(os.path.join(ROOT, "policies", name))
-    algo, scenario = name.split("_")
-    assert policy.method == policy.train_config.algo == algo and policy.env_config.scenario == scenario
-    # the nested schema: the policy's own algorithm group, none of the other's
-    assert (policy.train_config.sac is None) == (algo != "sac") and (policy.train_config.dqn is None) == (algo == "sac")
-    want = RECORDED[name]
-    obs = jnp.linspace(-1, 1, policy.obs_dim)
-    got = np.asarray(policy.act(obs), np.float32).view(np.uint32)
-    np.testing.assert_array_equal(got, np.asarray(want["linspace"], np.uint32))
-    rows = np.random.default_rng(0).uniform(-1, 1, size=(16, policy.obs_dim)).astype(np.float32)
-    got = np.asarray(policy.act(jnp.asarray(rows)), np.float32).view(np.uint32)
-    np.testing.assert_array_equal(got, np.asarray(want["uniform16"], np.uint32))
+    assert policy.env_config.scenario == scenario
+    cases = load_cases(os.path.join(ROOT, "cases", f"{scenario}.json"))
+    result = evaluate(policy, cases, seed=12345, batch=len(cases))
+    parked = sum(c["strict"] for c in result["per_case"])
+    assert (result["n"], parked) == (20, strict), [c["name"] for c in result["per_case"] if not c["strict"]]
