@@ -34,19 +34,20 @@ distance a car that drives both ways and turns no tighter than its minimum radiu
 go. It is computed only when ``w_rs_progress`` is not 0 (else ``rs_dist`` reads 0).
 
 Termination: ``terminated`` on strict success or collision, ``truncated`` when ``steps`` reaches
-``max_steps``; ``done = terminated | truncated``. A ``step`` from a done state ignores the action
-and returns the first state of a **freshly sampled** lot (reward 0, not done): transitions out of
-a done state are resets, not experience. ``info`` holds ``success`` (strict), ``loose_success``,
-``collision``, ``terminated``, ``truncated``, ``steps``, ``lidar`` (metres), ``nan_actions``,
-``dist`` (m), ``yaw_error`` (rad) and ``shielded`` (the safety shield braked the last decision).
+``max_steps``; ``done = terminated | truncated``. This module is the core: :func:`reset_env` and
+:func:`step_env` (gymnax-shaped, the key passed in) never reset, and a done state steps on as it
+is. The auto-reset (``jaxpark.step``, ``env.step``, the trainer) is :mod:`jaxpark.autoreset`.
+``info`` holds ``success`` (strict), ``loose_success``, ``collision``, ``terminated``,
+``truncated``, ``steps``, ``lidar`` (metres), ``nan_actions``, ``dist`` (m), ``yaw_error`` (rad),
+``rs_dist`` (m) and ``shielded`` (the safety shield acted on the last decision).
 
-Safety shield (``EnvConfig.shield``, off by default): before each decision :func:`decide` may
-replace the throttle by a brake when the action would drive the footprint within reach of a
-LiDAR return (``shield_margin`` plus ``shield_gap`` of the angle between rays; see
-:mod:`jaxpark.shield`), or with ``shield_substitute="nearest"`` by the safe action nearest to
-it; ``reward.shield`` is charged for each such decision. Every path that
-drives the car (``step``, :func:`advance_held`, the trainers,
-:func:`jaxpark.trajectory.make_rollout`) goes through it.
+Safety shield (``EnvConfig.shield``, off by default): part of the decision loop
+(:func:`jaxpark.decisions.drive`), not of this core. Before each decision it may replace the
+throttle by a brake when the action would drive the footprint within reach of a LiDAR return
+(``shield_margin`` plus ``shield_gap`` of the angle between rays; see :mod:`jaxpark.shield`), or
+with ``shield_substitute="nearest"`` by the safe action nearest to it; ``reward.shield`` is
+charged for each such decision. Every driver (``jaxpark.step``, the trainer, ``evaluate``,
+``plan``) goes through it.
 
 Dense scans: the LiDAR casts ``scan_rays = max(n_rays, lidar_rays, shield_rays if shield)`` rays,
 all of them in ``info["lidar"]``. The shield checks ``max(n_rays, shield_rays)`` of them, evenly
@@ -87,53 +88,62 @@ LIDAR_REDUCTIONS = ("subsample", "min")
 
 @dataclasses.dataclass(frozen=True)
 class RewardConfig:
-    """Reward weights: the paper's four terms, then the named shaping terms."""
+    """Reward weights: the paper's four terms, then the named shaping terms (per env step)."""
 
-    distance: float = 0.01
-    heading: float = 0.01
-    collision: float = 10.0
-    time: float = 0.01
-    progress: float = 1.0
-    heading_progress: float = 0.5
-    success: float = 10.0
+    distance: float = 0.01       # per metre of footprint-centre distance to the spot centre (paper w1)
+    heading: float = 0.01        # per radian of heading error (paper w2)
+    collision: float = 10.0      # on the step that collides (paper w3)
+    time: float = 0.01           # per step (paper w4)
+    progress: float = 1.0        # per metre of that distance gained
+    heading_progress: float = 0.5  # per radian of heading error gained
+    success: float = 10.0        # on the step that parks strictly
     shield: float = 0.0          # per decision the safety shield brakes (EnvConfig.shield)
     rs_progress: float = 0.0     # per metre of Reeds-Shepp distance to the parked pose gained
 
 
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
-    """Everything that defines an environment; ``jaxpark.make(**fields)`` overrides any of them."""
+    """Everything that defines an environment; ``jaxpark.make(**fields)`` overrides any of them.
 
-    scenario: str = "perpendicular"
+    The fields are flat, so that ``jaxpark.make("perpendicular", lidar_noise=0.0)`` and
+    ``--set env.shield_rays=128`` name them directly; they are grouped below by concern (lot and
+    car, sensors, safety shield, success) and each group shares a prefix.
+    """
+
+    # The lot and the car.
+    scenario: str = "perpendicular"      # lot generator: "perpendicular", "parallel" or "mixed"
     car: str = "default"                 # car preset: "default" or "tpcap"
-    lot_width: float = 20.0
-    lot_height: float = 20.0
+    lot_width: float = 20.0              # m
+    lot_height: float = 20.0             # m
     dt: float = 0.1                      # s
     max_speed: float = 2.5               # m/s
     max_accel: float = 2.0               # m/s^2
-    max_steps: int = 1000
-    n_rays: int = 64
+    max_steps: int = 1000                # steps of dt before an episode is truncated
+    max_obstacles: int = 0               # static obstacle slots; 0: the scenario's own capacity
+    max_moving: int = 0                  # moving obstacle slots; 0: the scenario's own capacity
+    lot_bank: int = 0                    # > 0: auto-reset draws from this many pre-sampled lots
+    lot_bank_seed: int = 0               # key of the lot bank's lots
+    # Sensors.
+    n_rays: int = 64                     # LiDAR rays the policy observes, over 360 degrees
     lidar_range: float = 10.0            # m
     lidar_noise: float = 0.05            # m, std of the Gaussian noise on each hit
-    grid_size: int = 16
+    lidar_rays: int = 0                  # > n_rays: the LiDAR casts this many rays (a multiple of n_rays)
+    lidar_reduce: str = "subsample"      # how a denser scan becomes the n_rays observed: "subsample"
+                                         # (every k-th ray) or "min" (nearest return in each sector)
+    grid_size: int = 16                  # cells per side of the ego occupancy grid (1: a single cell)
     grid_cell: float = 1.0               # m
-    max_obstacles: int = 0               # 0: the scenario's own capacity
-    max_moving: int = 0
-    lot_bank: int = 0                    # > 0: auto-reset draws from this many pre-sampled lots
-    lot_bank_seed: int = 0
-    strict_yaw_deg: float = 5.0
-    strict_speed: float = 0.2            # m/s
-    loose_distance: float = 0.5          # m
-    loose_yaw_deg: float = 10.0
-    shield: bool = False                 # LiDAR safety shield (jaxpark.shield): brake before a hit
+    track_moving: int = 0                # observe the K nearest moving obstacles' positions and velocities
+    # The LiDAR safety shield (jaxpark.shield; reward.shield charges for it).
+    shield: bool = False                 # brake (or substitute) before a predicted hit
     shield_margin: float = 0.03          # m, clearance the shield keeps to LiDAR returns
     shield_gap: float = 0.25             # share of the angle between rays a return also covers
     shield_rays: int = 0                 # > n_rays: the shield checks this many rays (a denser scan)
     shield_substitute: str = "brake"     # what replaces a blocked action: "brake" or "nearest" safe action
-    lidar_rays: int = 0                  # > n_rays: the LiDAR casts this many rays (a multiple of n_rays)
-    lidar_reduce: str = "subsample"      # how a denser scan becomes the n_rays observed: "subsample"
-                                         # (every k-th ray) or "min" (nearest return in each sector)
-    track_moving: int = 0                # observe the K nearest moving obstacles' positions and velocities
+    # What "parked" means (strict: all corners in the spot; loose: the centre near it).
+    strict_yaw_deg: float = 5.0          # degrees of heading error at most, strict
+    strict_speed: float = 0.2            # m/s at most, strict
+    loose_distance: float = 0.5          # m from the spot centre at most, loose
+    loose_yaw_deg: float = 10.0          # degrees of heading error at most, loose
     reward: RewardConfig = RewardConfig()
 
 
@@ -463,19 +473,3 @@ def step_env(key, state: State, action, params: EnvParams) -> State:
     """
     return observe_state(params, advance(params, state, action), key)
 
-
-# Transitional names for the modules still being moved onto the new layers (removed once no
-# module uses them): the old private names, and the auto-reset / decision functions that now
-# live above this module.
-_first_state, _observed, _advance = first_state, observe_state, advance
-
-
-def __getattr__(name):
-    moved = {"advance_held": ("jaxpark.decisions", "drive"), "decide": ("jaxpark.decisions", "shielded_action"),
-             "step": ("jaxpark.autoreset", "step"), "Env": ("jaxpark.autoreset", "Env"),
-             "make": ("jaxpark.autoreset", "make")}
-    if name in moved:
-        import importlib
-        module, attr = moved[name]
-        return getattr(importlib.import_module(module), attr)
-    raise AttributeError(f"module 'jaxpark.env' has no attribute {name!r}")
