@@ -10,7 +10,8 @@ One *decision*, from a running state::
 
     action = act(state)                                    # f32[2], e.g. policy(state.obs)
     action' = shield(state, action)                        # when params.shield (jaxpark.shield)
-    repeat x env.advance(action')                          # stops at the first done step
+    actions = finish(state) if a clear path exists else action'   # when params.finish (jaxpark.finish)
+    repeat x env.advance(actions[k])                       # stops at the first done step
     observe with key fold_in(state.key, state.info["steps"])
 
 ``reward`` is the sum over the held steps, ``info`` that of the last one (``steps`` counts every
@@ -29,6 +30,7 @@ import numpy as np
 
 from jaxpark.cases import Case, pad_case, stack_cases
 from jaxpark.env import EnvParams, State, advance, observe_state, reset_env, reset_to
+from jaxpark.finish import plan_finish
 from jaxpark.shield import shield_action
 from jaxpark.trajectory import Trajectory
 
@@ -61,27 +63,37 @@ def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
     """:func:`drive`, also returning the pose after each held step: ``(state, poses f32[repeat,
     5], taken bool[repeat])``; ``taken[k]`` is False for the steps after the episode ended."""
     action, shielded = shielded_action(params, state, action, repeat)
-    first = advance(params, state, action)
+    actions = jnp.broadcast_to(action, (repeat, 2))
+    finishing = jnp.zeros((), bool)
+    if params.finish:  # a clear Reeds-Shepp path to the spot takes the decision over
+        plan = plan_finish(params, state, repeat)
+        finishing = plan.found
+        actions = jnp.where(finishing, plan.actions, actions)
+        shielded = shielded & ~finishing
+    first = advance(params, state, actions[0])
     poses, taken = _pose(first)[None], jnp.ones((1,), bool)
     if repeat > 1:
-        def one(st, _):
-            nxt = advance(params, st, action)
+        def one(st, act):
+            nxt = advance(params, st, act)
             nxt = nxt.replace(reward=st.reward + nxt.reward)
             nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(st.done, b, a), nxt, st)
             return nxt, (_pose(nxt), ~st.done)
 
-        first, (more, more_taken) = jax.lax.scan(one, first, None, length=repeat - 1)
+        first, (more, more_taken) = jax.lax.scan(one, first, actions[1:])
         poses, taken = jnp.concatenate([poses, more]), jnp.concatenate([taken, more_taken])
     reward = first.reward - params.reward.shield * shielded
-    first = first.replace(reward=reward.astype(jnp.float32), info={**first.info, "shielded": shielded})
+    info = {**first.info, "shielded": shielded, "finishing": finishing}
+    first = first.replace(reward=reward.astype(jnp.float32), info=info)
     return first, poses, taken
 
 
 def drive(params: EnvParams, state: State, action, repeat: int = 1) -> State:
     """One decision of a running episode: the shield's verdict on ``action`` (``f32[2]``), then
-    up to ``repeat`` (static) ``dt`` steps under it, stopping at the first done step. ``reward``
-    is the sum of the steps' rewards less ``reward.shield`` when the shield acted
-    (``info["shielded"]``); ``obs`` is not updated (see the module docstring)."""
+    up to ``repeat`` (static) ``dt`` steps under it, stopping at the first done step. With
+    ``params.finish`` a clear Reeds-Shepp path to the spot (:mod:`jaxpark.finish`) drives the
+    steps instead (``info["finishing"]``). ``reward`` is the sum of the steps' rewards less
+    ``reward.shield`` when the shield acted (``info["shielded"]``); ``obs`` is not updated (see
+    the module docstring)."""
     return drive_recorded(params, state, action, repeat)[0]
 
 

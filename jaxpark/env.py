@@ -39,7 +39,8 @@ Termination: ``terminated`` on strict success or collision, ``truncated`` when `
 is. The auto-reset (``jaxpark.step``, ``env.step``, the trainer) is :mod:`jaxpark.autoreset`.
 ``info`` holds ``success`` (strict), ``loose_success``, ``collision``, ``terminated``,
 ``truncated``, ``steps``, ``lidar`` (metres), ``nan_actions``, ``dist`` (m), ``yaw_error`` (rad),
-``rs_dist`` (m) and ``shielded`` (the safety shield acted on the last decision).
+``rs_dist`` (m), ``shielded`` (the safety shield acted on the last decision) and ``finishing``
+(the Reeds-Shepp finish drove the last decision, :mod:`jaxpark.finish`).
 
 Safety shield (``EnvConfig.shield``, off by default): part of the decision loop
 (:func:`jaxpark.decisions.drive`), not of this core. Before each decision it may replace the
@@ -76,6 +77,7 @@ from flax import struct
 from jaxpark import geometry, scenarios, sensors
 from jaxpark.pedestrians import move_obstacles
 from jaxpark.cases import Case, pad_case
+from jaxpark.finish import FINISHES, control_steps
 from jaxpark.reeds_shepp import shortest_length_jax
 from jaxpark.shield import SUBSTITUTES as SHIELD_SUBSTITUTES
 from jaxpark.vehicle import Car, VehicleState, bicycle_step, car_preset, sanitize_action
@@ -139,6 +141,11 @@ class EnvConfig:
     shield_gap: float = 0.25             # share of the angle between rays a return also covers
     shield_rays: int = 0                 # > n_rays: the shield checks this many rays (a denser scan)
     shield_substitute: str = "brake"     # what replaces a blocked action: "brake" or "nearest" safe action
+    # The Reeds-Shepp finish (jaxpark.finish): a checked analytic path to the spot once one is clear.
+    finish: str = "none"                 # "none" or "reeds_shepp"
+    finish_reach: float = 8.0            # m of Reeds-Shepp path to the parked pose at most
+    finish_margin: float = 0.05          # m by which the footprint is inflated when a path is checked
+    finish_candidates: int = 3           # shortest paths checked per decision, shortest first
     # What "parked" means (strict: all corners in the spot; loose: the centre near it).
     strict_yaw_deg: float = 5.0          # degrees of heading error at most, strict
     strict_speed: float = 0.2            # m/s at most, strict
@@ -179,6 +186,7 @@ class EnvParams:
     loose_yaw: jnp.ndarray
     shield_margin: jnp.ndarray
     shield_gap: jnp.ndarray
+    finish_margin: jnp.ndarray
     reward: RewardWeights
     bank: Case | None = None
     scenario: str = struct.field(pytree_node=False, default="perpendicular")
@@ -193,6 +201,10 @@ class EnvParams:
     lidar_reduce: str = struct.field(pytree_node=False, default="subsample")
     rs_shaping: bool = struct.field(pytree_node=False, default=False)  # reward.rs_progress != 0
     track_moving: int = struct.field(pytree_node=False, default=0)
+    finish: bool = struct.field(pytree_node=False, default=False)       # the Reeds-Shepp finish is on
+    finish_reach: float = struct.field(pytree_node=False, default=8.0)  # m
+    finish_candidates: int = struct.field(pytree_node=False, default=3)
+    finish_steps: int = struct.field(pytree_node=False, default=1)      # dt steps a finish plan holds
 
     @property
     def obs_dim(self) -> int:
@@ -224,6 +236,14 @@ def make_params(config: EnvConfig) -> EnvParams:
     if config.shield_substitute not in SHIELD_SUBSTITUTES:
         raise ValueError(f"env config shield_substitute must be one of {', '.join(SHIELD_SUBSTITUTES)}, "
                          f"got {config.shield_substitute!r}")
+    if config.finish not in FINISHES:
+        raise ValueError(f"env config finish must be one of {', '.join(FINISHES)}, got {config.finish!r}")
+    if not (math.isfinite(config.finish_reach) and 0 < config.finish_reach <= 30):
+        raise ValueError(f"env config finish_reach must be in (0, 30] m, got {config.finish_reach}")
+    if not (math.isfinite(config.finish_margin) and 0 <= config.finish_margin < 1):
+        raise ValueError(f"env config finish_margin must be in [0, 1) m, got {config.finish_margin}")
+    if not 1 <= config.finish_candidates <= 44:
+        raise ValueError(f"env config finish_candidates must be in [1, 44], got {config.finish_candidates}")
     if config.lidar_reduce not in LIDAR_REDUCTIONS:
         raise ValueError(f"env config lidar_reduce must be one of {', '.join(LIDAR_REDUCTIONS)}, "
                          f"got {config.lidar_reduce!r}")
@@ -241,13 +261,16 @@ def make_params(config: EnvConfig) -> EnvParams:
         lidar_noise=f(config.lidar_noise), grid_cell=f(config.grid_cell),
         strict_yaw=f(math.radians(config.strict_yaw_deg)), strict_speed=f(config.strict_speed),
         loose_distance=f(config.loose_distance), loose_yaw=f(math.radians(config.loose_yaw_deg)),
-        shield_margin=f(config.shield_margin), shield_gap=f(config.shield_gap),
+        shield_margin=f(config.shield_margin), shield_gap=f(config.shield_gap), finish_margin=f(config.finish_margin),
         reward=RewardWeights(**{k: f(v) for k, v in dataclasses.asdict(config.reward).items()}),
         scenario=config.scenario, n_rays=config.n_rays, grid_size=config.grid_size,
         max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving),
         shield=bool(config.shield), scan_rays=scan_rays, shield_scan=shield_scan,
         lidar_reduce=config.lidar_reduce, rs_shaping=config.reward.rs_progress != 0.0,
-        track_moving=config.track_moving, shield_substitute=config.shield_substitute)
+        track_moving=config.track_moving, shield_substitute=config.shield_substitute,
+        finish=config.finish != "none", finish_reach=float(config.finish_reach),
+        finish_candidates=config.finish_candidates,
+        finish_steps=control_steps(config.finish_reach, config.max_accel, config.dt))
     if config.lot_bank < 0:
         raise ValueError(f"env config lot_bank must be >= 0, got {config.lot_bank}")
     if config.lot_bank:
@@ -388,7 +411,7 @@ def first_state(params: EnvParams, case: Case, key, speed=0.0, steer=0.0) -> Sta
             "truncated": false, "steps": jnp.zeros((), jnp.int32),
             "lidar": jnp.zeros((params.scan_rays,), jnp.float32), "nan_actions": jnp.zeros((), jnp.int32),
             "dist": dist, "yaw_error": yaw_error, "rs_dist": reeds_shepp_to_spot(params, case.car, vehicle, case.spot),
-            "shielded": false}
+            "shielded": false, "finishing": false}
     return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
                  reward=zero, done=false, key=key, info=info)
 
@@ -459,7 +482,8 @@ def advance(params: EnvParams, state: State, action) -> State:
     info = {"success": strict, "loose_success": loose, "collision": collision, "terminated": terminated,
             "truncated": truncated, "steps": steps, "lidar": state.info["lidar"],
             "nan_actions": state.info["nan_actions"] + had_nan.astype(jnp.int32), "dist": dist,
-            "yaw_error": yaw_error, "rs_dist": rs, "shielded": state.info["shielded"]}
+            "yaw_error": yaw_error, "rs_dist": rs, "shielded": state.info["shielded"],
+            "finishing": state.info["finishing"]}
     return state.replace(vehicle=vehicle, moving=moving, reward=reward.astype(jnp.float32),
                          done=terminated | truncated, info=info)
 

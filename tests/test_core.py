@@ -105,8 +105,8 @@ def test_run_episode_records_the_states_it_drives_through(tmp_path):
     n_dec = len(obs)
     tr = jax.device_get(ep.transitions)
     assert tr["valid"][:n_dec].all() and not tr["valid"][n_dec:].any()
-    np.testing.assert_allclose(tr["obs"][:n_dec], np.stack(obs), atol=1e-6)
-    np.testing.assert_allclose(tr["next_obs"][n_dec - 1], np.asarray(s.obs), atol=1e-6)
+    np.testing.assert_allclose(tr["obs"][:n_dec], np.stack(obs), atol=1e-5)   # jitted vs eager rounding
+    np.testing.assert_allclose(tr["next_obs"][n_dec - 1], np.asarray(s.obs), atol=1e-5)
     steps = int(ep.final.info["steps"])
     assert steps == int(s.info["steps"])
     # Every third pose is the state after a decision.

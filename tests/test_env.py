@@ -103,7 +103,8 @@ def test_public_surface(perp_env, tmp_path):
 
 
 STATIC_PARAMS = {"scenario", "n_rays", "grid_size", "max_obstacles", "max_moving", "shield", "scan_rays", "shield_scan",
-                 "shield_substitute", "lidar_reduce", "rs_shaping", "track_moving"}
+                 "shield_substitute", "lidar_reduce", "rs_shaping", "track_moving", "finish", "finish_reach",
+                 "finish_candidates", "finish_steps"}
 
 
 def test_params_leaves_are_the_array_fields_and_static_fields_shape_the_treedef():
@@ -121,7 +122,7 @@ def test_params_leaves_are_the_array_fields_and_static_fields_shape_the_treedef(
     assert all(isinstance(l, (jax.Array, np.ndarray, np.generic)) for l in leaves)
     treedef = jax.tree_util.tree_structure(params)
     changed = {"scenario": "parallel", "n_rays": 32, "grid_size": 8, "shield": True, "lidar_reduce": "min",
-               "track_moving": 2, "max_obstacles": 20}
+               "track_moving": 2, "max_obstacles": 20, "finish": True}
     for name, value in changed.items():
         other = params.replace(**{name: value})
         assert jax.tree_util.tree_structure(other) != treedef, name

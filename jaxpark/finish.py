@@ -1,0 +1,146 @@
+"""The Reeds-Shepp finish: an analytic path to the parked pose, checked before it is taken.
+
+At each decision, when the finish is on (``EnvConfig.finish = "reeds_shepp"``) and the parked
+pose (the car centred in the spot, on the spot's heading) is within ``finish_reach`` metres of
+Reeds-Shepp path, the ``finish_candidates`` shortest paths (:func:`jaxpark.reeds_shepp.
+candidate_paths_jax`, at 1.05 x the car's minimum turning radius so the bicycle can follow them)
+are checked, shortest first:
+
+- **static**: the footprint, inflated by ``finish_margin`` on every side, every 0.1 m of the path
+  against the lot's static boxes and walls (the map Hybrid A* gets: a cone between two LiDAR
+  rays is on it);
+- **moving**: the footprint at every ``dt`` of the speed profile the car will drive against the
+  moving obstacles predicted by the simulator's own motion law (:mod:`jaxpark.pedestrians`),
+  each inflated by ``PEDESTRIAN_MARGIN``.
+
+The shortest statically clear path is driven if no pedestrian is predicted on it: the decision's ``repeat`` steps get that path's per-``dt``
+steering and throttle (:func:`jaxpark.reeds_shepp.path_controls_jax`, from the car's pose and
+speed), in place of the policy's action and without the shield (the path is checked against
+more than the shield sees). The next decision plans again from where the car is, so tracking
+errors are corrected and a pedestrian who steps into the path hands the car back to the
+policy. Everything is pure JAX with static shapes, so it runs inside the one decision loop
+(:func:`jaxpark.decisions.drive`) under ``jit`` and ``vmap``: training, evaluation, ``plan``,
+``render`` and Table II all use it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxpark import geometry, reeds_shepp
+from jaxpark.pedestrians import move_obstacles
+
+FINISHES = ("none", "reeds_shepp")
+#: Paths are planned at this multiple of the car's minimum turning radius: at the radius itself
+#: the bicycle has no steering left to follow them (see ``path_controls_jax``).
+RADIUS_SCALE = 1.05
+#: Arc length (m) between the poses checked against static obstacles.
+CHECK_STEP = 0.1
+#: Metres by which predicted moving obstacles are inflated on every side.
+PEDESTRIAN_MARGIN = 0.25
+
+
+class FinishPlan(NamedTuple):
+    """What :func:`plan_finish` found: ``found`` (a clear path within reach), ``actions``
+    ``f32[repeat, 2]`` (its first ``repeat`` steps as env actions), ``length`` (m) and the index
+    of the candidate taken (``-1`` when none)."""
+
+    found: jnp.ndarray
+    actions: jnp.ndarray
+    length: jnp.ndarray
+    candidate: jnp.ndarray
+
+
+def control_steps(reach: float, max_accel: float, dt: float) -> int:
+    """Steps enough to drive any path up to ``reach`` metres of up to five gear runs from rest
+    (each run accelerating and braking at ``max_accel``), plus rounding."""
+    return int(math.ceil(2.0 * math.sqrt(5.0 * reach / max_accel) / dt)) + 5
+
+
+def parked_pose(car, spot):
+    """The rear-axle pose ``f32[3]`` of the car centred in ``spot`` on the spot's heading."""
+    x, y = car.rear_axle_from_center(spot[0], spot[1], spot[2])
+    return jnp.stack([x, y, spot[2]])
+
+
+def _static_clear(case, feet, mask):
+    """``bool[...]``: no footprint ``[..., n, 5]`` of the ``mask``-ed samples leaves the lot or
+    overlaps a static box."""
+    wall = geometry.box_outside_lot(feet, case.lot[0], case.lot[1])
+    hit = jnp.any(geometry.boxes_overlap(feet[..., None, :], case.obstacles) & case.obstacle_mask, axis=-1)
+    return ~jnp.any((wall | hit) & mask, axis=-1)
+
+
+def _moving_clear(case, moving, feet, active, dt):
+    """``bool[]``: the footprints ``[n, 5]`` at steps ``1..n`` (``active`` ones) meet none of the
+    moving boxes ``f32[M, 7]`` as the pedestrian model moves them."""
+    def step(m, _):
+        m = move_obstacles(m, case.lot, dt)
+        return m, m[:, :5]
+
+    _, boxes = jax.lax.scan(step, moving, None, length=feet.shape[0])          # [n, M, 5]
+    boxes = boxes.at[..., 3:5].add(2.0 * PEDESTRIAN_MARGIN)
+    hit = jnp.any(geometry.boxes_overlap(feet[:, None, :], boxes) & case.moving_mask, axis=-1)
+    return ~jnp.any(hit & active)
+
+
+def plan_finish(params, state, repeat: int) -> FinishPlan:
+    """The finish of ``state`` (see the module docstring) for a decision of ``repeat`` steps.
+
+    A Reeds-Shepp path is never shorter than the straight line, so lots farther than
+    ``finish_reach`` from the parked pose skip the search (a real branch when one lot is driven,
+    as ``plan`` and Table II do; under ``vmap`` every lot pays for it)."""
+    goal = parked_pose(state.case.car, state.case.spot)
+    near = jnp.hypot(state.vehicle.x - goal[0], state.vehicle.y - goal[1]) <= params.finish_reach
+    none = FinishPlan(found=jnp.zeros((), bool), actions=jnp.zeros((repeat, 2), jnp.float32),
+                      length=jnp.full((), jnp.inf, jnp.float32), candidate=jnp.full((), -1, jnp.int32))
+    return jax.lax.cond(near, lambda _: _search(params, state, repeat), lambda _: none, None)
+
+
+def _search(params, state, repeat: int) -> FinishPlan:
+    case, car, vehicle = state.case, state.case.car, state.vehicle
+    k, reach = params.finish_candidates, params.finish_reach
+    pose = jnp.stack([vehicle.x, vehicle.y, vehicle.yaw])
+    goal = parked_pose(car, case.spot)
+    radius = car.min_turn_radius * RADIUS_SCALE
+    cand = reeds_shepp.candidate_paths_jax(pose, goal, radius, k)
+    in_reach = cand.valid & (cand.length <= reach)
+
+    n_check = reeds_shepp.n_samples_for(params.finish_reach, CHECK_STEP)
+    samples = reeds_shepp.sample_paths_jax(pose, cand.types, cand.lengths, radius, CHECK_STEP, n_check)
+    feet = car.footprint(samples.pose[..., 0], samples.pose[..., 1], samples.pose[..., 2])
+    feet = feet.at[..., 3:5].add(2.0 * params.finish_margin)
+    clear = in_reach & _static_clear(case, feet, samples.mask)
+
+    n_steps = params.finish_steps
+    max_curvature = jnp.tan(car.max_steer) / car.wheelbase
+    pick = jnp.argmax(clear)                     # the shortest statically clear path
+
+    def drive_it(_):
+        plan = reeds_shepp.path_controls_jax(pose, cand.types[pick], cand.lengths[pick], radius, car.wheelbase,
+                                             params.max_speed, params.max_accel, params.dt, n_steps,
+                                             v0=vehicle.v, max_curvature=max_curvature)
+        ok = plan.feasible
+        if state.moving.shape[0]:  # a pedestrian predicted on the path: no finish this decision
+            drive_feet = car.footprint(plan.pose[:, 0], plan.pose[:, 1], plan.pose[:, 2])
+            ok = ok & _moving_clear(case, state.moving, drive_feet, plan.active, params.dt)
+        steer = plan.steer[:repeat] / car.max_steer
+        throttle = plan.accel[:repeat] / params.max_accel
+        return ok, jnp.clip(jnp.stack([steer, throttle], axis=-1), -1.0, 1.0)
+
+    def no_path(_):
+        return jnp.zeros((), bool), jnp.zeros((repeat, 2), jnp.float32)
+
+    # A real branch when one lot is driven (plan, Table II); under vmap both sides run.
+    found, actions = jax.lax.cond(jnp.any(clear), drive_it, no_path, None)
+    return FinishPlan(found=found, actions=actions,
+                      length=jnp.where(found, cand.length[pick], jnp.inf).astype(jnp.float32),
+                      candidate=jnp.where(found, pick, -1).astype(jnp.int32))
+
+
+__all__ = ["FINISHES", "RADIUS_SCALE", "CHECK_STEP", "PEDESTRIAN_MARGIN", "FinishPlan", "control_steps",
+           "parked_pose", "plan_finish"]

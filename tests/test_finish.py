@@ -1,0 +1,93 @@
+"""The Reeds-Shepp finish (jaxpark.finish): a clear shot is taken and parks strictly; a shot a
+box, a thin pole or a pedestrian blocks is not taken.
+
+The lot: BASE_CASE's bay (spot at x = 10, facing +y, a neighbour at x = 7.5) and the car 6.7 m
+in front of it, on the bay's axis and heading: the shortest path is a straight reverse into the
+bay. The policy is a car that stands still, so whatever moves the car is the finish.
+"""
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+import jaxpark
+from jaxpark import decisions, finish
+
+import casekit
+
+START = {"x": 10.0, "y": 8.0, "yaw": 1.5708}
+STAND_STILL = lambda s: jnp.zeros(2)
+
+
+def _env(**kw):
+    return jaxpark.make("perpendicular", lidar_noise=0.0, n_rays=8, grid_size=1, finish="reeds_shepp", **kw)
+
+
+# Compiled once for every test (params are an argument, the lots have one capacity).
+_plan = jax.jit(lambda params, s: finish.plan_finish(params, s, 2))
+_run = jax.jit(lambda params, s: decisions.run_episode(params, STAND_STILL, s, 2, 300))
+
+
+def _state(tmp_path, env, obstacles=None, moving=None):
+    base = casekit.BASE_CASE["obstacles"]
+    parked_car = {"x": 1.0, "y": 18.0, "yaw": 0.0, "length": 0.5, "width": 0.5}   # one slot of each kind
+    resting = {"x": 1.0, "y": 12.0, "yaw": 0.0, "length": 0.5, "width": 0.5, "vx": 0.0, "vy": 0.0}
+    case = casekit.load_one(tmp_path, casekit.case_dict(start=START, obstacles=list(base) + (obstacles or [parked_car]),
+                                                        moving=moving or [resting]))
+    return env.reset_to(case, jax.random.key(0))
+
+
+def _episode(env, state):
+    return _run(env.params, state)
+
+
+def test_a_clear_shot_is_taken_and_parks_strictly(tmp_path):
+    env = _env()
+    state = _state(tmp_path, env)
+    plan = _plan(env.params, state)
+    assert bool(plan.found) and int(plan.candidate) == 0
+    assert float(plan.length) == pytest.approx(8.0 - 1.265, abs=0.02)      # the straight reverse
+    assert float(plan.actions[0, 1]) < 0.0 and abs(float(plan.actions[0, 0])) < 1e-3
+    ep = _episode(env, state)
+    info = ep.final.info
+    assert bool(info["success"]) and not bool(info["collision"])
+    assert int(info["steps"]) < 80                                          # ~7 m at up to 2.5 m/s
+    # The same car without the finish stands still until the episode is truncated.
+    still = _run(env.params.replace(finish=False), state)
+    assert not bool(still.final.info["success"]) and int(still.final.info["steps"]) == 300
+
+
+@pytest.mark.parametrize("size", [1.0, 0.2], ids=["box", "thin pole"])
+def test_a_shot_through_an_obstacle_is_not_taken(tmp_path, size):
+    """An obstacle between the car and the bay, a box or a pole thinner than the gap between
+    two of the 8 LiDAR rays: the finish checks the lot's map, so the straight shot through it is
+    never taken (a longer candidate around it may be), and the car never hits it."""
+    env = _env()
+    block = {"x": 10.0, "y": 5.8, "yaw": 0.0, "length": size, "width": size}
+    state = _state(tmp_path, env, obstacles=[block])
+    plan = _plan(env.params, state)
+    assert int(plan.candidate) != 0 and (not bool(plan.found) or float(plan.length) > 6.8)
+    ep = _episode(env, state)
+    assert not bool(ep.final.info["collision"])
+
+
+def test_a_pedestrian_crossing_the_shot_stops_it_until_it_has_passed(tmp_path):
+    env = _env()
+    # Walks along y = 5.8 toward the bay's axis: at x = 10 after about 2.5 s, when the car
+    # reversing out of y = 8 would be there.
+    walker = {"x": 12.8, "y": 5.8, "yaw": 0.0, "length": 0.5, "width": 0.5, "vx": -1.2, "vy": 0.0}
+    state = _state(tmp_path, env, moving=[walker])
+    assert not bool(_plan(env.params, state).found)
+    # Walking away from the path instead, it does not stop the shot.
+    away = dict(walker, vx=1.2)
+    assert bool(_plan(env.params, _state(tmp_path, env, moving=[away])).found)
+    # Standing still, the car waits for the walker to pass, then the finish parks it.
+    ep = _episode(env, state)
+    assert bool(ep.final.info["success"]) and not bool(ep.final.info["collision"])
+
+
+def test_bad_finish_options_are_refused():
+    for kw, word in ((dict(finish="rs"), "finish must be one of"), (dict(finish_reach=0.0), "finish_reach"),
+                     (dict(finish_margin=-0.1), "finish_margin"), (dict(finish_candidates=0), "finish_candidates")):
+        with pytest.raises(ValueError, match=word):
+            jaxpark.make("perpendicular", **kw)
