@@ -171,13 +171,17 @@ def test_negative_or_zero_size(tmp_path, field, value):
     _assert_names(_error(tmp_path, [case]), "neg", field)
 
 
+def _assert_moving_refused(tmp_path, name, field, x, y, size, vx):
+    """A case with one moving box at ``(x, y)`` at t = 0 is refused naming ``field``."""
+    moving = [{"x": x, "y": y, "yaw": 0.0, "length": size, "width": size, "vx": vx, "vy": 0.0}]
+    _assert_names(_error(tmp_path, [casekit.case_dict(name=name, moving=moving)]), name, field)
+
+
 def test_start_overlapping_an_obstacle(tmp_path):
     case = casekit.case_dict(name="ov", obstacles=[{"x": 5.0, "y": 8.5, "yaw": 0.3, "length": 1.0, "width": 1.0}])
     _assert_names(_error(tmp_path, [case]), "ov", "start")
     # a moving box on the start footprint at t = 0 too
-    case = casekit.case_dict(name="ovm", moving=[{"x": 4.0, "y": 8.0, "yaw": 0.0, "length": 0.5, "width": 0.5,
-                                                  "vx": 1.0, "vy": 0.0}])
-    _assert_names(_error(tmp_path, [case]), "ovm", "start")
+    _assert_moving_refused(tmp_path, "ovm", "start", x=4.0, y=8.0, size=0.5, vx=1.0)
     # just clear (1 mm) is fine; 1 mm into the nose is not
     rc = ref.DEFAULT_CAR
     front = 4.0 + rc.wheelbase + rc.front_overhang
@@ -203,9 +207,7 @@ def test_start_through_a_wall(tmp_path, start):
 def test_occupied_spot(tmp_path):
     case = casekit.case_dict(name="occ", obstacles=[{"x": 10.2, "y": 3.0, "yaw": 0.0, "length": 0.5, "width": 0.5}])
     _assert_names(_error(tmp_path, [case]), "occ", "spot")
-    case = casekit.case_dict(name="occm", moving=[{"x": 10.0, "y": 2.5, "yaw": 0.0, "length": 0.4, "width": 0.4,
-                                                   "vx": 0.5, "vy": 0.0}])
-    _assert_names(_error(tmp_path, [case]), "occm", "spot")
+    _assert_moving_refused(tmp_path, "occm", "spot", x=10.0, y=2.5, size=0.4, vx=0.5)
     case = casekit.case_dict(name="out", spot={"x": 10.0, "y": 1.0, "yaw": 1.5708, "length": 4.0, "width": 2.0})
     _assert_names(_error(tmp_path, [case]), "out", "spot")
 

@@ -421,14 +421,19 @@ def test_cli_png_with_trajectory_csv(lot, tmp_path, capsys, saved):
     assert f"strict={int(check.strict)} loose={int(check.loose)} collision={int(not check.collision_free)}" in line
 
 
-def test_cli_lots_only(lot, tmp_path, saved):
-    path, cases, _ = lot
-    out = tmp_path / "lots.png"
-    assert render.main(["--cases", str(path), "--out", str(out)]) == 0
+def _render_png(args, out, saved):
+    """``python -m jaxpark.render ARGS --out OUT`` (a PNG): ``(pixels, the saved figure, its
+    Mapping)``."""
+    assert render.main(args + ["--out", str(out)]) == 0
     _assert_png(out)
     img = read_rgb(out)
     (fig,) = saved
-    m = Mapping(fig, img.shape)
+    return img, fig, Mapping(fig, img.shape)
+
+
+def test_cli_lots_only(lot, tmp_path, saved):
+    path, cases, _ = lot
+    img, fig, m = _render_png(["--cases", str(path)], tmp_path / "lots.png", saved)
     panels = _panels(fig)
     assert [ax.get_title() for ax in panels] == [f"{c.name} (perpendicular)" for c in cases]
     for case, ax in zip(cases, panels):
@@ -759,12 +764,7 @@ def test_learning_curves(tmp_path, saved):
             for i, (s, w, k, g, a) in enumerate(zip(steps, wall, strict, ret, alpha))]
     rows.append({"step": 9000.0, "wall_s": 270.0, "alpha": float("nan")})  # DQN logs NaN alpha: left out
     run = _write_metrics(tmp_path / "run_a" / "metrics.jsonl", rows)
-    out = tmp_path / "curves.png"
-    assert render.main(["--metrics", str(run), "--out", str(out)]) == 0
-    _assert_png(out)
-    img = read_rgb(out)
-    (fig,) = saved
-    m = Mapping(fig, img.shape)
+    img, fig, m = _render_png(["--metrics", str(run)], tmp_path / "curves.png", saved)
     axes = np.array(fig.axes).reshape(2, 3)
     colour = plt.rcParams["axes.prop_cycle"].by_key()["color"][0]   # the first run's colour
     for row, xdata in ((0, steps), (1, wall / 60.0)):
