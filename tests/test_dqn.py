@@ -213,13 +213,8 @@ def test_short_run_learns_to_drive_toward_the_spot():
     policy's progress over 30 steps rises from below 0 m to over 1.5 m.
 
     Measured 2026-12-16: -1.25 m before, 2.73 m after 9 600 env steps (2 400 gradient steps, seeded)."""
-    from test_sac import LEARN
+    from test_sac import LEARN, returns_before_and_after_a_chunk
 
     cfg = dataclasses.replace(LEARN, algo="dqn", sac=None, dqn=DQNConfig(lr=1e-3, eps_decay_steps=2000, target_period=100))
-    trainer = tr.make_trainer(cfg)
-    ts = trainer.init(jax.random.PRNGKey(0))
-    key = jax.random.PRNGKey(99)
-    before = float(trainer.evaluate(trainer.algo.export(ts.agent), key)["return"])
-    ts, _ = trainer.train_chunk(ts, trainer.iters_per_chunk)
-    after = float(trainer.evaluate(trainer.algo.export(ts.agent), key)["return"])
+    before, after = returns_before_and_after_a_chunk(cfg)
     assert before < 0.5 and after > 1.5, (before, after)

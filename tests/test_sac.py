@@ -311,12 +311,7 @@ def test_short_run_learns_to_drive_toward_the_spot():
     steps rises from ~0 m (an untrained actor barely moves) to over a metre.
 
     Measured 2026-12-16: -0.03 m before, 1.61 m after 9 600 env steps (2 400 gradient steps, seeded)."""
-    trainer = tr.make_trainer(LEARN)
-    ts = trainer.init(jax.random.PRNGKey(0))
-    key = jax.random.PRNGKey(99)
-    before = float(trainer.evaluate(trainer.algo.export(ts.agent), key)["return"])
-    ts, _ = trainer.train_chunk(ts, trainer.iters_per_chunk)
-    after = float(trainer.evaluate(trainer.algo.export(ts.agent), key)["return"])
+    before, after = returns_before_and_after_a_chunk(LEARN)
     assert abs(before) < 0.2 and after > 1.0, (before, after)
 
 
@@ -334,3 +329,14 @@ def test_action_repeat_counts_env_steps_and_bad_values_raise():
     for key, value in (("action_repeat", 0), ("num_envs", 0), ("gamma", 1.5)):
         with pytest.raises(ValueError, match=key):
             tr.make_trainer(dataclasses.replace(TINY, **{key: value}))
+
+
+def returns_before_and_after_a_chunk(config):
+    """The deterministic policy's evaluation return before and after one training chunk of
+    ``config`` (seeded: the same numbers every run)."""
+    trainer = tr.make_trainer(config)
+    ts = trainer.init(jax.random.PRNGKey(0))
+    key = jax.random.PRNGKey(99)
+    before = float(trainer.evaluate(trainer.algo.export(ts.agent), key)["return"])
+    ts, _ = trainer.train_chunk(ts, trainer.iters_per_chunk)
+    return before, float(trainer.evaluate(trainer.algo.export(ts.agent), key)["return"])
