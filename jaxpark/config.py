@@ -46,7 +46,7 @@ def _coerce(value, annotation, where: str):
         if isinstance(value, annotation):
             return value
         if not isinstance(value, dict):
-            raise ConfigError(f"{where}: expected a mapping for {annotation.__name__}, got {value!r}")
+            raise ConfigError(f"{where}: expected a mapping for {annotation.__name__}, got {_short(value)}")
         return from_dict(annotation, value, where)
     if origin in (typing.Union, types.UnionType):
         args = typing.get_args(annotation)
@@ -97,6 +97,8 @@ def _coerce(value, annotation, where: str):
 def from_dict(cls: type[T], data: dict, where: str = "config") -> T:
     """Builds dataclass ``cls`` from a mapping, refusing unknown keys and wrong types."""
     types_ = _field_types(cls)
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a mapping of {cls.__name__} keys, got {type(data).__name__} {_short(data)}")
     unknown = set(data) - set(types_)
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; valid keys: {sorted(types_)}")
@@ -105,6 +107,11 @@ def from_dict(cls: type[T], data: dict, where: str = "config") -> T:
         return cls(**kwargs)
     except ConfigError as e:  # a check of the dataclass itself (e.g. a group the algorithm does not read)
         raise ConfigError(f"{where}.{e}") from None
+
+
+def _short(value, limit: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def to_dict(cfg) -> dict:
@@ -155,17 +162,27 @@ def _set_path(cfg, path: list[str], value, where: str):
     try:
         return dataclasses.replace(cfg, **{head: new})
     except ConfigError as e:  # a check of the dataclass itself
-        raise ConfigError(f"{where}: {e}") from None
+        text = str(e)
+        text = text[len(head) + 2:] if text.startswith(f"{head}: ") else text
+        raise ConfigError(f"{where}: {text}") from None
 
 
 def _read_yaml(path: str) -> dict:
+    if os.path.isdir(path):
+        raise ConfigError(f"{path} is a directory, not a config file")
     try:
         with open(path, encoding="utf-8") as f:
             data = yaml.safe_load(f) or {}
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such config file") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not UTF-8 text, so not a YAML config") from None
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read it ({e.strerror or e})") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: not valid YAML (nested too deeply)") from None
     except yaml.YAMLError as e:
-        raise ConfigError(f"{path}: not valid YAML: {e}") from None
+        raise ConfigError(f"{path}: not valid YAML: {' '.join(str(e).split())}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: the file must hold a mapping of keys to values")
     return data

@@ -19,6 +19,7 @@ from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import serialization
 
 from jaxpark.checkpoint import read_policy
@@ -78,22 +79,51 @@ class LoadedPolicy:
 
 
 def load_policy(directory: str | os.PathLike) -> LoadedPolicy:
-    """Loads ``directory`` (``policy.json`` + ``params.msgpack``); a clear ``ValueError`` if it is not a policy."""
+    """Loads ``directory`` (``policy.json`` + ``params.msgpack``); a ``ValueError`` whose one line
+    names the path and says what is wrong when it is not a policy."""
     from jaxpark.agents import TrainConfig, make_algorithm
+    from jaxpark.agents.core import algorithm_names
 
     directory = os.fspath(directory)
+    meta_path = os.path.join(directory, "policy.json")
     meta, blob = read_policy(directory)
+    if "config" not in meta:
+        raise ValueError(f"{meta_path} has no 'config' (the training config the policy was trained with)")
+    if not isinstance(meta["config"], dict):
+        raise ValueError(f"{meta_path}: 'config' must be a mapping of training config keys, "
+                         f"got a {type(meta['config']).__name__}")
     try:
-        config = from_dict(TrainConfig, meta["config"], f"{directory}/policy.json config")
+        config = from_dict(TrainConfig, meta["config"], f"{meta_path} config")
+    except ConfigError as e:
+        raise ValueError(str(e)) from None
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{meta_path}: config unreadable ({e})") from None
+    try:
         algo = make_algorithm(config)
-    except (ConfigError, KeyError, TypeError, ValueError) as e:
-        raise ValueError(f"{directory}: policy config unreadable: {e}") from None
+    except (TypeError, ValueError) as e:
+        if config.algo not in algorithm_names():
+            raise ValueError(f"{meta_path}: config algo {config.algo!r} is not an algorithm "
+                             f"(known: {', '.join(algorithm_names())})") from None
+        raise ValueError(f"{meta_path}: config cannot build its network ({e})") from None
     method = meta.get("method", config.algo)
+    if not isinstance(method, str):
+        raise ValueError(f"{meta_path}: 'method' must be a string, got {method!r}")
     template = jax.eval_shape(lambda: algo.export(algo.init(jax.random.PRNGKey(0), make_params(config.env).obs_dim)))
+    params_path = os.path.join(directory, "params.msgpack")
     try:
-        params = serialization.from_bytes(template, blob)
-    except Exception as e:  # noqa: BLE001 - msgpack/flax raise various types
-        raise ValueError(f"{directory}/params.msgpack does not match the network in policy.json: {e}") from None
+        state = serialization.msgpack_restore(blob)
+    except Exception as e:  # noqa: BLE001 - msgpack raises various types
+        raise ValueError(f"{params_path}: not a msgpack file (truncated or corrupt: {e})") from None
+    try:
+        params = serialization.from_state_dict(template, state)
+    except Exception as e:  # noqa: BLE001 - flax raises various types
+        raise ValueError(f"{params_path} does not match the network in policy.json: {e}") from None
+    bad = [(getattr(t, "shape", None), np.shape(p)) for t, p in zip(jax.tree_util.tree_leaves(template),
+                                                                      jax.tree_util.tree_leaves(params))
+           if tuple(getattr(t, "shape", ())) != tuple(np.shape(p))]
+    if bad or jax.tree_util.tree_structure(template) != jax.tree_util.tree_structure(params):
+        detail = f" (an array of shape {bad[0][1]} where the network has {bad[0][0]})" if bad else ""
+        raise ValueError(f"{params_path} does not match the network in policy.json{detail}")
     params = jax.tree_util.tree_map(jnp.asarray, params)
     return LoadedPolicy(method=method, env_config=config.env, train_config=config, params=params, path=directory,
                         _act=algo.policy)

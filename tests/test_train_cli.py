@@ -56,6 +56,63 @@ def test_not_a_policy(tmp_path):
         load_policy(tmp_path)
 
 
+def test_the_policy_loader_says_what_is_wrong_in_words(tmp_path):
+    """Each bad policy directory gets one line that names the path and says what is wrong."""
+    import shutil
+
+    from jaxpark.policies import load_policy
+    root = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "policies", "sac_perpendicular")
+    good = json.loads(open(os.path.join(root, "policy.json")).read())
+
+    def policy(name, meta=None, params=None, text=None):
+        d = tmp_path / name
+        shutil.copytree(root, d)
+        if meta is not None or text is not None:
+            (d / "policy.json").write_bytes(text if text is not None else json.dumps(meta).encode())
+        if params is not None:
+            (d / "params.msgpack").write_bytes(params)
+        return d
+
+    (tmp_path / "a_file").write_text("x")
+    (tmp_path / "empty").mkdir()
+    cases = [
+        (tmp_path / "a_file", "a_file is a file, not a policy directory (a policy directory holds policy.json"),
+        (policy("p0") / "policy.json", "p0/policy.json is a file: give the policy directory that holds it"),
+        (tmp_path / "nowhere", "nowhere: no such policy directory"),
+        (tmp_path / "empty", "empty is not a jaxpark policy: it has no policy.json and no params.msgpack"),
+        (policy("p1", {k: v for k, v in good.items() if k != "config"}),
+         "p1/policy.json has no 'config' (the training config the policy was trained with)"),
+        (policy("p2", {**good, "config": "hello"}), "p2/policy.json: 'config' must be a mapping of training config "
+                                                    "keys, got a str"),
+        (policy("p3", {**good, "config": {**good["config"], "hiddenn": [3]}}), "p3/policy.json config: unknown key(s) ['hiddenn']"),
+        (policy("p4", {**good, "config": {**good["config"], "algo": "foo"}}), "p4/policy.json config.algo: 'foo' is not an algorithm"),
+        (policy("p5", text=b"{not json"), "p5/policy.json: not valid JSON (Expecting property name"),
+        (policy("p6", text=b"[1, 2]"), "p6/policy.json: holds a JSON list, not a policy description"),
+        (policy("p7", text=b"\xff\xfe{}"), "p7/policy.json: not UTF-8 text"),
+        (policy("p8", {**good, "format": "other/2"}), "p8/policy.json: format is 'other/2', not 'jaxpark-policy/1'"),
+        (policy("p9", params=b""), "p9/params.msgpack is empty"),
+        (policy("p10", params=b"\xc1\xc1\xc1"), "p10/params.msgpack: not a msgpack file (truncated or corrupt"),
+        (policy("p11", params=open(os.path.join(root, "params.msgpack"), "rb").read()[:300]),
+         "p11/params.msgpack: not a msgpack file (truncated or corrupt"),
+    ]
+    for path, message in cases:
+        with pytest.raises(ValueError) as e:
+            load_policy(path)
+        assert message in str(e.value) and "\n" not in str(e.value), (path, str(e.value))
+
+
+def test_config_files_that_are_not_configs(tmp_path, capsys):
+    from jaxpark import train
+    (tmp_path / "latin1.yaml").write_bytes(b"algo: s\xe4c\n")
+    for path, message in ((tmp_path, "is a directory, not a config file"),
+                          (tmp_path / "latin1.yaml", "latin1.yaml: not UTF-8 text"),
+                          (tmp_path / "none.yaml", "none.yaml: no such config file")):
+        assert train.main(["--config", str(path), "--out", str(tmp_path / "out")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and "\n" not in err, err
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     from jaxpark import train

@@ -140,6 +140,11 @@ class TrainConfig:
 
     def __post_init__(self):
         group = ALGO_GROUPS.get(self.algo)
+        if group is None:
+            from jaxpark.agents.core import algorithm_names
+
+            if self.algo not in algorithm_names():
+                raise ConfigError(f"algo: {self.algo!r} is not an algorithm (known: {', '.join(algorithm_names())})")
         for name, cls in _GROUP_TYPES.items():
             if name == group:
                 if getattr(self, name) is None:
@@ -155,21 +160,83 @@ def steps_per_iteration(config: TrainConfig) -> int:
     return config.num_envs * config.action_repeat
 
 
+OBS_DTYPES = ("float16", "bfloat16", "float32")
+
+
+def train_config_problems(config: TrainConfig) -> list[str]:
+    """Every impossible value of ``config``, one sentence each naming its dotted key (empty when
+    the config can be trained). Read before any work: a run refuses these up front."""
+    from jaxpark.agents.core import algorithm_names
+
+    bad: list[str] = []
+
+    def need(ok: bool, key: str, rule: str, value) -> None:
+        if not ok:
+            bad.append(f"{key} must be {rule}, got {value!r}")
+
+    if config.algo not in algorithm_names():
+        bad.append(f"algo {config.algo!r} is not an algorithm (known: {', '.join(algorithm_names())})")
+    for key in ("total_steps", "num_envs", "batch_size", "buffer_size", "action_repeat", "log_every", "eval_every",
+                "eval_episodes", "checkpoint_every", "keep_checkpoints", "n_step"):
+        value = getattr(config, key)
+        need(value >= 1, key, ">= 1", value)
+    for key in ("learning_starts", "updates_per_step"):
+        need(getattr(config, key) >= 0, key, ">= 0", getattr(config, key))
+    need(0.0 < config.gamma <= 1.0, "gamma", "in (0, 1]", config.gamma)
+    need(config.grad_clip > 0, "grad_clip", "> 0", config.grad_clip)
+    need(len(config.hidden) >= 1 and all(h >= 1 for h in config.hidden), "hidden",
+         "a non-empty list of layer sizes >= 1", list(config.hidden))
+    need(config.obs_dtype in OBS_DTYPES, "obs_dtype", f"one of {', '.join(OBS_DTYPES)}", config.obs_dtype)
+    if config.n_step > 1 and config.num_envs >= 1 and config.buffer_size % config.num_envs:
+        bad.append(f"buffer_size ({config.buffer_size}) must be a multiple of num_envs ({config.num_envs}) "
+                   f"for n_step > 1: a lot's transitions sit num_envs rows apart")
+    d = config.demos
+    if d.enabled:
+        for key in ("n_lots", "max_expansions", "max_plan_steps"):
+            need(getattr(d, key) >= 1, f"demos.{key}", ">= 1", getattr(d, key))
+        for key in ("pretrain_steps", "bc_decay_steps"):
+            need(getattr(d, key) >= 0, f"demos.{key}", ">= 0", getattr(d, key))
+        need(0.0 < d.curvature_scale <= 1.0, "demos.curvature_scale", "in (0, 1]", d.curvature_scale)
+        need(0.0 <= d.batch_share < 1.0, "demos.batch_share", "in [0, 1)", d.batch_share)
+        n_demo = int(round(config.batch_size * d.batch_share))
+        if config.batch_size >= 1 and 0.0 <= d.batch_share < 1.0 and n_demo >= config.batch_size:
+            bad.append(f"demos.batch_share ({d.batch_share}) leaves no replay rows in a batch of {config.batch_size}")
+    c = config.curriculum
+    need(c.walk_min >= 0, "curriculum.walk_min", ">= 0", c.walk_min)
+    need(c.walk_max >= c.walk_min, "curriculum.walk_max", f">= curriculum.walk_min ({c.walk_min})", c.walk_max)
+    need(c.level_step >= 0, "curriculum.level_step", ">= 0", c.level_step)
+    need(0.0 < c.ema <= 1.0, "curriculum.ema", "in (0, 1]", c.ema)
+    for key in ("p_generator_min", "p_generator_max", "up_threshold", "down_threshold"):
+        need(0.0 <= getattr(c, key) <= 1.0, f"curriculum.{key}", "in [0, 1]", getattr(c, key))
+    if config.sac is not None:
+        s = config.sac
+        for key in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha"):
+            need(getattr(s, key) > 0, f"sac.{key}", "> 0", getattr(s, key))
+        need(0.0 < s.tau <= 1.0, "sac.tau", "in (0, 1]", s.tau)
+        need(0.0 <= s.policy_avg <= 1.0, "sac.policy_avg", "in [0, 1]", s.policy_avg)
+    if config.dqn is not None:
+        q = config.dqn
+        for key in ("steer_bins", "throttle_bins"):
+            bins = getattr(q, key)
+            need(len(bins) >= 1 and all(-1.0 <= b <= 1.0 for b in bins), f"dqn.{key}",
+                 "a non-empty list of levels in [-1, 1]", list(bins))
+        need(q.lr > 0, "dqn.lr", "> 0", q.lr)
+        need(q.huber_delta > 0, "dqn.huber_delta", "> 0", q.huber_delta)
+        for key in ("eps_start", "eps_end"):
+            need(0.0 <= getattr(q, key) <= 1.0, f"dqn.{key}", "in [0, 1]", getattr(q, key))
+        need(q.eps_decay_steps >= 0, "dqn.eps_decay_steps", ">= 0", q.eps_decay_steps)
+        need(q.target_period >= 1, "dqn.target_period", ">= 1", q.target_period)
+    return bad
+
+
 def check_train_config(config: TrainConfig) -> None:
-    """Raises ``ValueError`` naming the key of an impossible :class:`TrainConfig` value."""
-    for key in ("num_envs", "batch_size", "buffer_size", "action_repeat", "log_every", "eval_every", "checkpoint_every"):
-        if getattr(config, key) < 1:
-            raise ValueError(f"{key} must be >= 1, got {getattr(config, key)}")
-    if config.updates_per_step < 0:
-        raise ValueError(f"updates_per_step must be >= 0, got {config.updates_per_step}")
-    if config.n_step < 1:
-        raise ValueError(f"n_step must be >= 1, got {config.n_step}")
-    if config.n_step > 1 and config.buffer_size % config.num_envs:
-        raise ValueError(f"buffer_size ({config.buffer_size}) must be a multiple of num_envs ({config.num_envs}) "
-                         f"for n_step > 1: a lot's transitions sit num_envs rows apart")
-    if not 0.0 < config.gamma <= 1.0:
-        raise ValueError(f"gamma must be in (0, 1], got {config.gamma}")
+    """Raises ``ValueError`` naming the key of the first impossible :class:`TrainConfig` value
+    (all of them: :func:`train_config_problems`)."""
+    bad = train_config_problems(config)
+    if bad:
+        raise ValueError(bad[0] if len(bad) == 1 else f"{bad[0]} (and {len(bad) - 1} more: {'; '.join(bad[1:])})")
 
 
 __all__ = ["TrainConfig", "SACConfig", "DQNConfig", "CurriculumConfig", "DemoConfig", "ALGO_GROUPS",
-           "steps_per_iteration", "check_train_config"]
+           "steps_per_iteration", "check_train_config",
+           "train_config_problems", "OBS_DTYPES"]

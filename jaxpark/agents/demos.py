@@ -233,27 +233,78 @@ _CAR_FIELDS = ("length", "width", "wheelbase", "rear_overhang", "max_steer")
 _CASE_FIELDS = ("lot", "start", "spot", "obstacles", "obstacle_mask", "moving", "moving_mask")
 
 
-def save_demos(path, demos: Demos) -> None:
-    """Writes ``demos`` to an ``.npz`` file (a resumed run reuses them instead of planning again)."""
+#: Demo config keys that change what :func:`plan_demos` makes (the others only shape training).
+_PLANNING_KEYS = ("n_lots", "seed", "curvature_scale", "max_expansions", "max_plan_steps")
+DEMOS_FORMAT = "jaxpark-demos/1"
+
+
+def demos_binding(config: TrainConfig) -> str:
+    """A hash of everything in ``config`` that changes the demonstrations :func:`plan_demos` makes
+    (the env, the planning keys of ``demos``, the algorithm's action set, the action repeat, the
+    storage dtype): a ``demos.npz`` made for another config does not match it."""
+    import hashlib
+    import json
+
+    from jaxpark.config import to_dict
+
+    keys = {"format": DEMOS_FORMAT, "env": to_dict(config.env),
+            "demos": {k: getattr(config.demos, k) for k in _PLANNING_KEYS},
+            "algo": config.algo, "action_repeat": config.action_repeat, "obs_dtype": config.obs_dtype}
+    if config.dqn is not None:
+        keys["actions"] = [list(config.dqn.steer_bins), list(config.dqn.throttle_bins)]
+    return hashlib.sha256(json.dumps(keys, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def save_demos(path, demos: Demos, binding: str | None = None) -> None:
+    """Writes ``demos`` to an ``.npz`` file atomically (whole or absent; a failure is a
+    :class:`~jaxpark.fileio.WriteError`); ``binding`` (:func:`demos_binding` of the config that
+    made them) is stored with them, so a resumed run reuses them only for the same config."""
+    from jaxpark.fileio import atomic_write
+
     host = jax.device_get(demos)
     arrays = {f"buffer.{k}": v for k, v in host.buffer.data.items()}
     arrays.update({"pose": host.pose, "first": host.first, "count": host.count})
     arrays.update({f"car.{f}": getattr(host.cases.car, f) for f in _CAR_FIELDS})
     arrays.update({f"cases.{f}": getattr(host.cases, f) for f in _CASE_FIELDS})
-    with open(path, "wb") as f:
+    if binding is not None:
+        arrays["binding"] = np.asarray(binding)
+    with atomic_write(path, "wb") as f:
         np.savez(f, **arrays)
 
 
-def load_demos(path) -> Demos:
-    """Reads a file written by :func:`save_demos`; a missing field raises ``ValueError`` naming it."""
-    with np.load(path) as z:
-        arrays = {k: jnp.asarray(z[k]) for k in z.files}
+def _damage(error: BaseException) -> str:
+    text = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    return f"truncated or corrupt: {text[:120]}"
+
+
+def load_demos(path, binding: str | None = None) -> Demos:
+    """Reads a file written by :func:`save_demos`. A ``ValueError`` (one line naming the file)
+    when it is damaged or lacks a field, or, with ``binding``, when it was made for another
+    config (or stores no binding)."""
+    try:
+        with np.load(path) as z:
+            arrays = {k: np.asarray(z[k]) for k in z.files}
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such demonstration file") from None
+    except Exception as e:  # noqa: BLE001 - zipfile/numpy raise many types on a damaged file
+        raise ValueError(f"{path}: unreadable ({_damage(e)})") from None
+    if binding is not None:
+        stored = str(arrays["binding"]) if "binding" in arrays else None
+        if stored is None:
+            raise ValueError(f"{path}: records no config binding (written before demonstrations were bound "
+                             f"to their config), so it may belong to another config")
+        if stored != binding:
+            raise ValueError(f"{path}: made for another config (its env, demos or action keys differ)")
+    arrays.pop("binding", None)
     need = ["pose", "first", "count", *(f"car.{f}" for f in _CAR_FIELDS), *(f"cases.{f}" for f in _CASE_FIELDS)]
     missing = [k for k in need if k not in arrays]
     if missing or "buffer.obs" not in arrays:
         raise ValueError(f"{path}: not a jaxpark demonstration file (missing {', '.join(missing or ['buffer.obs'])})")
+    arrays = {k: jnp.asarray(v) for k, v in arrays.items()}
     data = {k[len("buffer."):]: v for k, v in arrays.items() if k.startswith("buffer.")}
     rows = int(data["obs"].shape[0])
+    if any(int(v.shape[0]) != rows for v in data.values()) or int(arrays["pose"].shape[0]) != rows:
+        raise ValueError(f"{path}: not a jaxpark demonstration file (its arrays disagree in length)")
     buffer = rb.ReplayBuffer(data=data, pos=jnp.zeros((), jnp.int32), size=jnp.asarray(rows, jnp.int32), capacity=rows)
     car = Car(**{f: arrays[f"car.{f}"] for f in _CAR_FIELDS})
     cases = Case(car=car, **{f: arrays[f"cases.{f}"] for f in _CASE_FIELDS})
@@ -273,4 +324,4 @@ def demo_start(demos: Demos, key, level):
 
 
 __all__ = ["planner_config", "plan_references", "tracker_action", "track", "demo_transitions", "Demos", "build_demos",
-           "plan_demos", "demo_start", "save_demos", "load_demos", "DEMO_SALT"]
+           "plan_demos", "demo_start", "save_demos", "load_demos", "demos_binding", "DEMO_SALT"]

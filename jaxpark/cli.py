@@ -1,0 +1,103 @@
+"""What every jaxpark command shares at its edge: Ctrl-C ends it with one line, exit status 130.
+
+Two pieces (this module imports nothing heavy, so ``jaxpark/__init__.py`` can call it before
+it imports JAX):
+
+- :func:`catch_early_interrupts`, called first thing by the package: in a process started as
+  ``python -m jaxpark.X`` (and only there: importing jaxpark elsewhere changes nothing), a
+  Ctrl-C that no command code catches (during the imports of JAX, say) prints ``X: interrupted
+  (Ctrl-C)`` instead of a traceback, and Python still exits with status 130; and a Ctrl-C that
+  lands where Python swallows exceptions (a garbage-collection callback) is remembered
+  (:func:`interrupted_early`), so ``train`` still stops.
+- :func:`run_main`, for a command's ``__main__`` block::
+
+      if __name__ == "__main__":
+          sys.exit(run_main(main, "evaluate"))
+
+  a ``KeyboardInterrupt`` from anywhere inside ``main`` prints ``evaluate: interrupted (Ctrl-C)``
+  and returns 130.
+
+The commands write their outputs through :mod:`jaxpark.fileio` (whole or absent), so an
+interrupted command leaves no half file. ``python -m jaxpark.train`` handles Ctrl-C itself: it
+stops at the next safe point and saves a checkpoint first.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from typing import Callable, Sequence
+
+#: The exit status of a command stopped by Ctrl-C (128 + SIGINT, what shells report).
+EXIT_INTERRUPTED = 130
+
+_early = {"command": None, "interrupted": False}
+
+
+def _command(argv: Sequence[str]) -> str | None:
+    """``X`` when ``argv`` (the interpreter's own arguments) runs ``python ... -m jaxpark.X``."""
+    argv = list(argv)
+    for i, arg in enumerate(argv[1:-1], start=1):
+        if arg == "-m":
+            module = argv[i + 1]
+            return module.split(".", 1)[1] if module.startswith("jaxpark.") else None
+        if not arg.startswith("-"):
+            return None
+    return None
+
+
+def catch_early_interrupts(argv: Sequence[str] | None = None) -> bool:
+    """In a ``python -m jaxpark.X`` process (``argv``: default ``sys.orig_argv``), a SIGINT
+    handler that remembers the interrupt before raising ``KeyboardInterrupt`` as Python's does,
+    and a ``sys.excepthook`` that answers an uncaught ``KeyboardInterrupt`` with one line.
+    Leaves everything alone elsewhere, or when SIGINT is ignored or handled already; True when
+    it installed them."""
+    command = _command(getattr(sys, "orig_argv", []) if argv is None else argv)
+    if command is None or _early["command"] is not None:
+        return False
+    try:
+        if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+            return False
+
+        def handler(signum, frame):
+            _early["interrupted"] = True
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGINT, handler)
+    except ValueError:   # not the main thread
+        return False
+    _early["command"] = command
+    previous = sys.excepthook
+
+    def hook(kind, value, traceback):
+        if issubclass(kind, KeyboardInterrupt):
+            try:
+                print(f"\n{command}: interrupted (Ctrl-C)", file=sys.stderr, flush=True)
+            except (OSError, ValueError):
+                pass
+            return
+        previous(kind, value, traceback)
+
+    sys.excepthook = hook
+    return True
+
+
+def interrupted_early() -> bool:
+    """True when a Ctrl-C came before the command installed its own handler (see
+    :func:`catch_early_interrupts`), even one that Python swallowed."""
+    return bool(_early["interrupted"])
+
+
+def run_main(main: Callable[..., int], name: str, argv: Sequence[str] | None = None) -> int:
+    """``main(argv)``'s status; on ``KeyboardInterrupt`` one line on stderr and 130."""
+    try:
+        return main(argv) if argv is not None else main()
+    except KeyboardInterrupt:
+        try:
+            print(f"\n{name}: interrupted (Ctrl-C)", file=sys.stderr, flush=True)
+        except (OSError, ValueError):
+            pass
+        return EXIT_INTERRUPTED
+
+
+__all__ = ["EXIT_INTERRUPTED", "catch_early_interrupts", "interrupted_early", "run_main"]
