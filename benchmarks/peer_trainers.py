@@ -9,7 +9,8 @@ wall-clock budget from its process launch (imports, compiles, demonstration plan
 inside), one after another on this machine, and the same evaluation afterwards: strict success
 of its deterministic policy on the same fresh lots (``sample_cases(scenario, episodes,
 seed=12345)``, exactly ``python -m jaxpark.evaluate --policy DIR --scenario perpendicular
---episodes N``), through ``jaxpark.evaluate.evaluate``.
+--episodes N --check``: every trajectory verified by ``check_trajectory``), through
+``jaxpark.evaluate.evaluate``.
 
 - ``jaxpark``: ``python -m jaxpark.train --config configs/sac_perpendicular.yaml --set
   total_steps=N --out DIR``, stopped by SIGINT when the budget is spent (the CLI then finishes its
@@ -239,7 +240,7 @@ def evaluate_all(results: list[dict], args) -> None:
                 cases = sample_cases(ec.scenario, args.episodes, seed=args.eval_seed, car=policy.env_params().car,
                                      lot=(ec.lot_width, ec.lot_height))
             t = time.perf_counter()
-            ev = evaluate(policy, cases, seed=args.eval_seed, check=False)
+            ev = evaluate(policy, cases, seed=args.eval_seed, check=True)
             summary = {k: ev[k] for k in ("n", "strict_success", "loose_success", "collision_rate", "timeout_rate",
                                           "mean_steps")}
             summary["eval_s"] = round(time.perf_counter() - t, 1)

@@ -41,7 +41,7 @@ from gymnax.wrappers.purerl import LogWrapper
 from jaxpark.adapters.gymnax import ParkingGymnax
 
 CONFIG = {
-    "LR": 3e-4, "NUM_ENVS": 64, "NUM_STEPS": 64, "TOTAL_TIMESTEPS": 1_048_576, "UPDATE_EPOCHS": 4,
+    "LR": 3e-4, "NUM_ENVS": 64, "NUM_STEPS": 64, "TOTAL_TIMESTEPS": 2_097_152, "UPDATE_EPOCHS": 4,
     "NUM_MINIBATCHES": 8, "GAMMA": 0.99, "GAE_LAMBDA": 0.95, "CLIP_EPS": 0.2, "ENT_COEF": 0.0, "VF_COEF": 0.5,
     "MAX_GRAD_NORM": 0.5, "ACTIVATION": "tanh", "ANNEAL_LR": False,
     "SCENARIO": "perpendicular", "ACTION_REPEAT": 2, "ENV_KWARGS": {"n_rays": 32, "grid_size": 1},
