@@ -5,7 +5,18 @@ damaged checkpoints, a size-limited disk. Prints and saves JSON (benchmarks/resu
 
 1. **Reference**: an uninterrupted ``python -m jaxpark.train`` of a small config (16 chunks, a
    checkpoint after each, an evaluation after every second) in a subprocess.
-2. **Kills**: the same run started again and again with ``--resume``, each attempt killed with
+2. **Ctrl-C**: attempts interrupted with SIGINT at a random moment (up to 4), then a last one
+   to the end: each interrupted one must end with exit 0 (saved) or 130 (nothing to save yet)
+   and no traceback, and the run must end with the reference's metrics.
+3. **Damaged checkpoints**: every file of the newest checkpoint truncated, zeroed or with one
+   bit flipped (10 random truncations, one zeroing, 40 random bit flips per file): detected by
+   :meth:`jaxpark.checkpoint.Checkpointer.verify` out of tried; then ``--resume`` runs over a
+   damaged newest checkpoint (empty state file, truncated state file, zeroed manifest) that must
+   skip it in one line and end with the reference's metrics.
+4. **Size-limited disk**: a run whose files may not exceed 16 kB (``RLIMIT_FSIZE``: writes past
+   it fail with EFBIG, as on a full disk): every checkpoint save fails; the run must warn, stop
+   with exit 4 and one error line, and leave no partial file.
+5. **Kills**: the same run started again and again with ``--resume``, each attempt killed with
    SIGKILL at a random moment (uniform over 90 % of the reference's wall time, so startup, compilation,
    the loop, evaluations and saves are all hit; every third attempt is killed the instant a
    checkpoint save is under way instead), until one attempt finishes. After each kill the
@@ -14,17 +25,6 @@ damaged checkpoints, a size-limited disk. Prints and saves JSON (benchmarks/resu
    visible file that does not). A finished campaign must end with the reference's metrics rows
    (``wall_s`` aside) and its policy bytes; a kill is *survived* when its directory was whole and
    its campaign ended exactly so. Campaigns repeat while the budget lasts.
-3. **Ctrl-C**: attempts interrupted with SIGINT at a random moment (up to 4), then a last one
-   to the end: each interrupted one must end with exit 0 (saved) or 130 (nothing to save yet)
-   and no traceback, and the run must end with the reference's metrics.
-4. **Damaged checkpoints**: every file of the newest checkpoint truncated, zeroed or with one
-   bit flipped (10 random truncations, one zeroing, 40 random bit flips per file): detected by
-   :meth:`jaxpark.checkpoint.Checkpointer.verify` out of tried; then ``--resume`` runs over a
-   damaged newest checkpoint (empty state file, truncated state file, zeroed manifest) that must
-   skip it in one line and end with the reference's metrics.
-5. **Size-limited disk**: a run whose files may not exceed 16 kB (``RLIMIT_FSIZE``: writes past
-   it fail with EFBIG, as on a full disk): every checkpoint save fails; the run must warn, stop
-   with exit 4 and one error line, and leave no partial file.
 """
 
 from __future__ import annotations
@@ -196,56 +196,11 @@ def main(argv=None) -> int:
         return 1
     ref_rows, ref_params, ref_wall = rows(ref), params(ref), result["reference"]["wall_s"]
 
-    # 2. Kills.
-    kills = {"tried": 0, "survived": 0, "during_save": 0, "random": 0, "campaigns": 0, "campaigns_exact": 0,
-             "attempts": 0, "partial_files_after_kills": 0, "temporaries_left_by_kills": 0,
-             "temporaries_after_finish": 0, "examples": []}
-    partial_examples = []
-    reserve = 3.5 * ref_wall + 30           # for the Ctrl-C, damaged-checkpoint and small-disk parts
-    while left() > reserve + 2 * ref_wall:
-        out = os.path.join(work, f"campaign{kills['campaigns']}")
-        campaign_kills, whole = 0, True
-        while True:
-            n = kills["attempts"]
-            during_save = n % 3 == 2
-            delay = rng.uniform(0.0, 0.9 * ref_wall)
-            killed, code, _, stderr, what = attempt(config, out, None if during_save else delay, during_save)
-            kills["attempts"] += 1
-            if not killed:
-                break
-            kills["tried"] += 1
-            kills["during_save" if during_save else "random"] += 1
-            campaign_kills += 1
-            kills["temporaries_left_by_kills"] += len(temporaries(out))
-            bad = partial_files(out)
-            kills["partial_files_after_kills"] += len(bad)
-            partial_examples += bad[:3]
-            whole &= not bad
-            if len(kills["examples"]) < 12:
-                kills["examples"].append(what)
-            if left() < reserve + ref_wall:
-                break
-        if killed:   # out of time mid-campaign: finish it without kills so its kills are judged
-            code = run_to_end(config, out, True).returncode
-        exact = code == 0 and rows(out) == ref_rows and params(out) == ref_params
-        kills["campaigns"] += 1
-        kills["campaigns_exact"] += int(exact)
-        kills["survived"] += campaign_kills if (exact and whole) else 0
-        kills["temporaries_after_finish"] += len(temporaries(out))
-        print(f"campaign {kills['campaigns']}: {campaign_kills} kills, finished exit {code}, "
-              f"metrics and policy {'identical to' if exact else 'DIFFERENT from'} the reference; "
-              f"{left():.0f} s of budget left", flush=True)
-        shutil.rmtree(out, ignore_errors=True)
-        if code != 0:
-            break
-    kills["partial_examples"] = partial_examples[:5]
-    result["kills"] = kills
-
-    # 3. Ctrl-C at random moments: attempts interrupted until one finishes (at most 4 interrupts).
+    # 2. Ctrl-C at random moments: attempts interrupted until one finishes (at most 4 interrupts).
     ctrl = {"tried": 0, "one_line": 0, "resumed_exact": 0, "exits": [], "last_lines": []}
     out = os.path.join(work, "ctrl_c")
     code, finished = None, False
-    while ctrl["tried"] < 4 and left() > 1.5 * ref_wall + 60:
+    while ctrl["tried"] < 4 and left() > 0.6 * args.budget_s:
         interrupted, code, stdout, stderr, what = attempt(config, out, rng.uniform(0.0, 0.7 * ref_wall), False,
                                                           signal.SIGINT)
         if not interrupted:
@@ -265,7 +220,7 @@ def main(argv=None) -> int:
               f"finished {'exactly as the reference' if exact else 'NOT as the reference'}", flush=True)
     result["ctrl_c"] = ctrl
 
-    # 4. Damaged checkpoints.
+    # 3. Damaged checkpoints.
     from jaxpark.checkpoint import MANIFEST_FILE, STATE_FILE, CheckpointError, Checkpointer, list_steps
 
     corrupt = {"tried": 0, "detected": 0, "missed": [], "resume_tried": 0, "resume_ok": 0}
@@ -297,7 +252,7 @@ def main(argv=None) -> int:
             except CheckpointError:
                 corrupt["detected"] += 1
     for rel, how in ((STATE_FILE, "empty"), (STATE_FILE, "truncated"), (MANIFEST_FILE, "zeroed")):
-        if left() < 0.5 * ref_wall + 40:
+        if left() < 0.5 * args.budget_s:
             break
         out = os.path.join(work, "resume_damaged")
         shutil.rmtree(out, ignore_errors=True)
@@ -322,9 +277,9 @@ def main(argv=None) -> int:
     print(f"damaged checkpoints: {corrupt['detected']} of {corrupt['tried']} detected; --resume over a damaged newest "
           f"checkpoint: {corrupt['resume_ok']} of {corrupt['resume_tried']} skipped it and ended exactly", flush=True)
 
-    # 5. A size-limited disk.
+    # 4. A size-limited disk.
     disk = {}
-    if left() > 40:
+    if left() > 0.4 * args.budget_s:
         out = os.path.join(work, "small_disk")
         limit = 16_000
 
@@ -343,6 +298,50 @@ def main(argv=None) -> int:
         print(f"size-limited disk: exit {done.returncode}, {len(warnings)} warnings, error: "
               f"{errors[0] if errors else None}; partial files {len(disk['partial_files'])}", flush=True)
     result["small_disk"] = disk
+
+    # 5. Kills, with the rest of the budget.
+    kills = {"tried": 0, "survived": 0, "during_save": 0, "random": 0, "campaigns": 0, "campaigns_exact": 0,
+             "attempts": 0, "partial_files_after_kills": 0, "temporaries_left_by_kills": 0,
+             "temporaries_after_finish": 0, "examples": []}
+    partial_examples = []
+    while left() > 3 * ref_wall + 20:
+        out = os.path.join(work, f"campaign{kills['campaigns']}")
+        campaign_kills, whole = 0, True
+        while True:
+            n = kills["attempts"]
+            during_save = n % 3 == 2
+            delay = rng.uniform(0.0, 0.9 * ref_wall)
+            killed, code, _, stderr, what = attempt(config, out, None if during_save else delay, during_save)
+            kills["attempts"] += 1
+            if not killed:
+                break
+            kills["tried"] += 1
+            kills["during_save" if during_save else "random"] += 1
+            campaign_kills += 1
+            kills["temporaries_left_by_kills"] += len(temporaries(out))
+            bad = partial_files(out)
+            kills["partial_files_after_kills"] += len(bad)
+            partial_examples += bad[:3]
+            whole &= not bad
+            if len(kills["examples"]) < 12:
+                kills["examples"].append(what)
+            if left() < 1.5 * ref_wall + 20:
+                break
+        if killed:   # out of time mid-campaign: finish it without kills so its kills are judged
+            code = run_to_end(config, out, True).returncode
+        exact = code == 0 and rows(out) == ref_rows and params(out) == ref_params
+        kills["campaigns"] += 1
+        kills["campaigns_exact"] += int(exact)
+        kills["survived"] += campaign_kills if (exact and whole) else 0
+        kills["temporaries_after_finish"] += len(temporaries(out))
+        print(f"campaign {kills['campaigns']}: {campaign_kills} kills, finished exit {code}, "
+              f"metrics and policy {'identical to' if exact else 'DIFFERENT from'} the reference; "
+              f"{left():.0f} s of budget left", flush=True)
+        shutil.rmtree(out, ignore_errors=True)
+        if code != 0:
+            break
+    kills["partial_examples"] = partial_examples[:5]
+    result["kills"] = kills
 
     result["wall_s"] = round(time.perf_counter() - t_start, 1)
     result["load_avg_end"] = os.getloadavg()[0]
