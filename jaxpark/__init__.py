@@ -11,7 +11,13 @@ The gymnax-shaped core below the auto-reset (one ``dt``, never resets, no safety
 >>> state = jaxpark.step_env(jax.random.key(1), state, jax.numpy.zeros(2), env.params)
 """
 
-import jax as _jax
+# First, before JAX is imported: a Ctrl-C during the imports of a `python -m jaxpark.X` command
+# ends it with one line (jaxpark.cli); importing jaxpark anywhere else changes nothing.
+from jaxpark.cli import catch_early_interrupts as _catch_early_interrupts
+
+_catch_early_interrupts()
+
+import jax as _jax  # noqa: E402
 
 from jaxpark.cases import Case, CaseError, load_cases, save_cases, stack_cases
 from jaxpark.env import EnvConfig, EnvParams, RewardConfig, State, make_params

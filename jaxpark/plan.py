@@ -174,4 +174,5 @@ def _jsonable(value):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from jaxpark.cli import run_main
+    sys.exit(run_main(main, "plan"))

@@ -734,4 +734,5 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from jaxpark.cli import run_main
+    sys.exit(run_main(main, "render"))
