@@ -6,11 +6,18 @@ automatically), and the batch shapes are fixed.
 """
 
 import os
+import signal
 import sys
 
-import jax
-import numpy as np
-import pytest
+# A suite started as a background job of a non-interactive shell inherits SIGINT *ignored*; the
+# Ctrl-C tests need Python's own handler here, and the commands they start need SIGINT's default
+# disposition (a handled signal is reset to the default across exec, an ignored one is not).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
 
