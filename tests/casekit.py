@@ -117,3 +117,15 @@ def install_stand_in_policies(monkeypatch, load_policy) -> None:
     module = types.ModuleType("jaxpark.policies")
     module.load_policy = load_policy
     monkeypatch.setitem(sys.modules, "jaxpark.policies", module)
+
+
+def need_extra(module: str):
+    """An optional extra's module (``.[gym]``, ``.[peers]``), or a skip of the test file when it is
+    not installed; with ``JAXPARK_REQUIRE_EXTRAS=1`` a missing extra fails instead of skipping."""
+    import importlib
+
+    import pytest
+
+    if os.environ.get("JAXPARK_REQUIRE_EXTRAS"):
+        return importlib.import_module(module)
+    return pytest.importorskip(module)

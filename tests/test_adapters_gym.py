@@ -1,20 +1,15 @@
 """jaxpark.adapters.gym: registered ids, check_env, make_vec, seeding, SameStep auto-reset."""
 
-import importlib
-import os
 import warnings
 
 import jax
 import numpy as np
 import pytest
 
+import casekit
 
-def _need(module: str):
-    """The optional module, or a skip when it is not installed; a failure instead where the
-    extras must be there (CI sets JAXPARK_REQUIRE_EXTRAS=1)."""
-    if os.environ.get("JAXPARK_REQUIRE_EXTRAS"):
-        return importlib.import_module(module)
-    return pytest.importorskip(module)
+
+_need = casekit.need_extra
 
 gymnasium = _need("gymnasium")
 from gymnasium.utils.env_checker import check_env, data_equivalence  # noqa: E402

@@ -1,19 +1,14 @@
 """jaxpark.adapters.gymnax: a real gymnax environment, gymnax 1.x conventions, equal to the core."""
 
-import importlib
-import os
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import casekit
 
-def _need(module: str):
-    """The optional module, or a skip when it is not installed; a failure instead where the
-    extras must be there (CI sets JAXPARK_REQUIRE_EXTRAS=1)."""
-    if os.environ.get("JAXPARK_REQUIRE_EXTRAS"):
-        return importlib.import_module(module)
-    return pytest.importorskip(module)
+
+_need = casekit.need_extra
 
 gymnax = _need("gymnax")
 from gymnax.environments import environment, spaces  # noqa: E402

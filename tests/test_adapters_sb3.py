@@ -1,19 +1,14 @@
 """jaxpark.adapters.sb3: the SB3 VecEnv, short SB3 / SBX SAC runs on it, and their policies
 exported to jaxpark policy directories that load_policy and evaluate take."""
 
-import importlib
-import os
 
 import numpy as np
 import pytest
 
+import casekit
 
-def _need(module: str):
-    """The optional module, or a skip when it is not installed; a failure instead where the
-    extras must be there (CI sets JAXPARK_REQUIRE_EXTRAS=1)."""
-    if os.environ.get("JAXPARK_REQUIRE_EXTRAS"):
-        return importlib.import_module(module)
-    return pytest.importorskip(module)
+
+_need = casekit.need_extra
 
 
 _need("gymnasium")
