@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxpark.cases import Case, pad_case, stack_cases
+from jaxpark.cases import Case, common_capacity, pad_case, stack_cases
 from jaxpark.env import EnvParams, State, advance, observe_state, reset_env, reset_to
 from jaxpark.finish import plan_finish
 from jaxpark.shield import shield_action
@@ -250,8 +250,8 @@ def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], ac
     cases = list(cases)
     if not cases:
         return
-    n, m = max(c.capacity[0] for c in cases), max(c.capacity[1] for c in cases)
-    padded = [pad_case(c.strip(), n, m) for c in cases]   # one shape compiles, whatever the batch
+    capacity = common_capacity(cases)
+    padded = [pad_case(c.strip(), *capacity) for c in cases]   # one shape compiles, whatever the batch
     runner = jax.jit(jax.vmap(make_rollout(params, policy, action_repeat=action_repeat)))
     keys = case_keys(seed, len(cases))
     size = min(batch, len(cases))

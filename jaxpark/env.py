@@ -123,6 +123,8 @@ class EnvConfig:
     max_steps: int = 1000                # steps of dt before an episode is truncated
     max_obstacles: int = 0               # static obstacle slots; 0: the scenario's own capacity
     max_moving: int = 0                  # moving obstacle slots; 0: the scenario's own capacity
+    max_polygons: int = 0                # static polygon slots; 0: the scenario's own capacity
+    max_vertices: int = 0                # vertex slots per polygon; 0: the scenario's own capacity
     lot_bank: int = 0                    # > 0: auto-reset draws from this many pre-sampled lots
     lot_bank_seed: int = 0               # key of the lot bank's lots
     # Sensors.
@@ -194,6 +196,8 @@ class EnvParams:
     grid_size: int = struct.field(pytree_node=False, default=16)
     max_obstacles: int = struct.field(pytree_node=False, default=12)
     max_moving: int = struct.field(pytree_node=False, default=0)
+    max_polygons: int = struct.field(pytree_node=False, default=0)
+    max_vertices: int = struct.field(pytree_node=False, default=4)
     shield: bool = struct.field(pytree_node=False, default=False)
     scan_rays: int = struct.field(pytree_node=False, default=64)
     shield_scan: int = struct.field(pytree_node=False, default=64)      # rays the shield checks
@@ -252,7 +256,11 @@ def make_params(config: EnvConfig) -> EnvParams:
     if config.shield and scan_rays % shield_scan:
         raise ValueError(f"env config: the shield checks every k-th of the {scan_rays} LiDAR rays, so lidar_rays "
                          f"({config.lidar_rays}) must be a multiple of shield_rays ({config.shield_rays})")
-    own_static, own_moving = scenarios.CAPACITY[config.scenario]
+    for key in ("max_obstacles", "max_moving", "max_polygons", "max_vertices"):
+        if getattr(config, key) < 0:
+            raise ValueError(f"env config {key} must be >= 0, got {getattr(config, key)}")
+    own_static, own_moving, *own_polygons = scenarios.CAPACITY[config.scenario]
+    own_polygons, own_vertices = own_polygons or (0, 4)
     f = lambda v: jnp.asarray(v, jnp.float32)
     params = EnvParams(
         car=car_preset(config.car), lot=f([config.lot_width, config.lot_height]), dt=f(config.dt),
@@ -265,6 +273,7 @@ def make_params(config: EnvConfig) -> EnvParams:
         reward=RewardWeights(**{k: f(v) for k, v in dataclasses.asdict(config.reward).items()}),
         scenario=config.scenario, n_rays=config.n_rays, grid_size=config.grid_size,
         max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving),
+        max_polygons=max(config.max_polygons, own_polygons), max_vertices=max(config.max_vertices, own_vertices),
         shield=bool(config.shield), scan_rays=scan_rays, shield_scan=shield_scan,
         lidar_reduce=config.lidar_reduce, rs_shaping=config.reward.rs_progress != 0.0,
         track_moving=config.track_moving, shield_substitute=config.shield_substitute,
@@ -330,11 +339,13 @@ def reeds_shepp_to_spot(params: EnvParams, car: Car, vehicle: VehicleState, spot
 
 
 def in_collision(car: Car, vehicle: VehicleState, case: Case, moving):
-    """True when the footprint leaves the lot or overlaps a static or moving box."""
+    """True when the footprint leaves the lot or overlaps a static box or polygon or a moving box."""
     foot = car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
     hit = geometry.box_outside_lot(foot, case.lot[0], case.lot[1])
     hit |= jnp.any(geometry.boxes_overlap(foot, case.obstacles) & case.obstacle_mask)
     hit |= jnp.any(geometry.boxes_overlap(foot, moving[:, :5]) & case.moving_mask)
+    if case.polygons.shape[-3]:
+        hit |= jnp.any(geometry.box_polygon_overlap(foot, case.polygons) & case.polygon_mask)
     return hit
 
 
@@ -346,7 +357,8 @@ def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key):
     boxes = jnp.concatenate([case.obstacles, moving[:, :5]])
     mask = jnp.concatenate([case.obstacle_mask, case.moving_mask])
     ranges, grid = sensors.sense(foot[0], foot[1], vehicle.yaw, boxes, mask, case.lot, params.scan_rays,
-                                 params.lidar_range, params.lidar_noise, params.grid_size, params.grid_cell, key)
+                                 params.lidar_range, params.lidar_noise, params.grid_size, params.grid_cell, key,
+                                 case.polygons, case.polygon_mask)
     tx, ty = car.rear_axle_from_center(spot[0], spot[1], spot[2])
     c, s = jnp.cos(vehicle.yaw), jnp.sin(vehicle.yaw)
     dx, dy = tx - vehicle.x, ty - vehicle.y
@@ -423,10 +435,16 @@ def observe_state(params: EnvParams, state: State, key) -> State:
     return state.replace(obs=obs, info={**state.info, "lidar": ranges})
 
 
-def sample_lot(params: EnvParams, key, capacity: tuple[int, int] | None = None) -> Case:
+def env_capacity(params: EnvParams) -> tuple[int, int, int, int]:
+    """``(N, M, P, V)``: the env's static box, moving box, polygon and vertex slots."""
+    return params.max_obstacles, params.max_moving, params.max_polygons, params.max_vertices
+
+
+def sample_lot(params: EnvParams, key, capacity: tuple[int, ...] | None = None) -> Case:
     """A fresh random lot of ``params.scenario`` with the env's car, padded to ``capacity``
-    (drawn from ``params.bank`` when the env has a lot bank)."""
-    capacity = capacity or (params.max_obstacles, params.max_moving)
+    (``(N, M, P, V)``, see :attr:`Case.capacity`; drawn from ``params.bank`` when the env has a
+    lot bank)."""
+    capacity = capacity or env_capacity(params)
     if params.bank is not None:
         index = jax.random.randint(key, (), 0, params.bank.start.shape[0])
         case = jax.tree_util.tree_map(lambda a: a[index], params.bank)
@@ -450,8 +468,7 @@ def reset(params: EnvParams, key) -> State:
 
 def reset_to(params: EnvParams, case: Case, key) -> State:
     """The first state of a given case (padded to at least the env's obstacle capacity)."""
-    n, m = case.capacity
-    case = pad_case(case.strip(), max(n, params.max_obstacles), max(m, params.max_moving))
+    case = pad_case(case.strip(), *map(max, case.capacity, env_capacity(params)))
     k_obs, k_state = jax.random.split(key)
     return observe_state(params, first_state(params, case, k_state), k_obs)
 

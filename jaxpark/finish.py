@@ -72,6 +72,8 @@ def _static_clear(case, feet, mask):
     overlaps a static box."""
     wall = geometry.box_outside_lot(feet, case.lot[0], case.lot[1])
     hit = jnp.any(geometry.boxes_overlap(feet[..., None, :], case.obstacles) & case.obstacle_mask, axis=-1)
+    if case.polygons.shape[-3]:
+        hit |= jnp.any(geometry.box_polygon_overlap(feet[..., None, :], case.polygons) & case.polygon_mask, axis=-1)
     return ~jnp.any((wall | hit) & mask, axis=-1)
 
 

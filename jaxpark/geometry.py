@@ -143,3 +143,118 @@ def rotate_about(x, y, yaw, angle, cx, cy):
     c, s = xp.cos(angle), xp.sin(angle)
     dx, dy = x - cx, y - cy
     return cx + c * dx - s * dy, cy + s * dx + c * dy, wrap_angle(yaw + angle)
+
+
+# ----------------------------------------------------------------------------------------------
+# Simple polygons, convex or not, as padded vertex arrays.
+#
+# A polygon is ``f32[..., V, 2]``: its vertices in order (clockwise or counter-clockwise, not
+# closed), padded to ``V`` by repeating the **first** vertex. Edge ``i`` runs from vertex ``i`` to
+# vertex ``i + 1`` (the last to the first), so the padding adds only zero-length edges, which no
+# test below counts. All tests are exact edge tests, so non-convex polygons and 0.01 m slivers
+# need no decomposition.
+
+def pad_polygon(points, n_vertices: int) -> np.ndarray:
+    """``f64[n_vertices, 2]``: the vertices ``points`` (``[n, 2]``, ``3 <= n <= n_vertices``)
+    padded by repeating the first one."""
+    points = np.asarray(points, np.float64).reshape(-1, 2)
+    if not 3 <= len(points) <= n_vertices:
+        raise ValueError(f"a polygon needs 3 to {n_vertices} vertices, got {len(points)}")
+    return np.concatenate([points, np.repeat(points[:1], n_vertices - len(points), axis=0)])
+
+
+def polygon_edges(poly):
+    """``(p, q)``, each ``f32[..., V, 2]``: the start and end of every edge of ``poly``."""
+    xp = array_module(poly)
+    return poly, xp.roll(poly, -1, axis=-2)
+
+
+def points_in_polygon(px, py, poly):
+    """True where points ``(px, py)`` lie strictly inside polygons ``f32[..., V, 2]`` (even-odd
+    crossing rule; points on an edge may read either way). ``px, py`` broadcast against ``poly``'s
+    leading axes."""
+    xp = array_module(px, py, poly)
+    p, q = polygon_edges(poly)
+    ax, ay, bx, by = p[..., 0], p[..., 1], q[..., 0], q[..., 1]
+    px, py = xp.asarray(px)[..., None], xp.asarray(py)[..., None]
+    straddles = (ay > py) != (by > py)
+    dy = xp.where(straddles, by - ay, 1.0)
+    x_cross = ax + (py - ay) * (bx - ax) / dy
+    crossings = xp.sum(straddles & (px < x_cross), axis=-1)
+    return crossings % 2 == 1
+
+
+def box_polygon_overlap(box, poly):
+    """True where boxes ``f32[..., 5]`` and polygons ``f32[..., V, 2]`` (leading axes broadcast)
+    strictly interpenetrate; touching does not count.
+
+    The two overlap exactly when some edge of the polygon enters the box's interior (separating
+    axes on the edge as a segment: the box's two axes and the edge's normal) or, if no edge does,
+    when the box's centre lies inside the polygon (the box is then wholly inside it)."""
+    xp = array_module(box, poly)
+    p, q = polygon_edges(poly)
+    bx, by = box[..., 0][..., None], box[..., 1][..., None]
+    c, s = xp.cos(box[..., 2])[..., None], xp.sin(box[..., 2])[..., None]
+    hl, hw = 0.5 * box[..., 3][..., None], 0.5 * box[..., 4][..., None]
+    mx, my = 0.5 * (p[..., 0] + q[..., 0]) - bx, 0.5 * (p[..., 1] + q[..., 1]) - by
+    ex, ey = q[..., 0] - p[..., 0], q[..., 1] - p[..., 1]
+    # Box axes u = (c, s), w = (-s, c): centre offset vs box half-extent + segment half-extent.
+    sep_u = xp.abs(mx * c + my * s) >= hl + 0.5 * xp.abs(ex * c + ey * s)
+    sep_w = xp.abs(-mx * s + my * c) >= hw + 0.5 * xp.abs(-ex * s + ey * c)
+    # The edge's normal n = (-ey, ex), unnormalised on both sides (a zero-length edge separates).
+    sep_n = xp.abs(-mx * ey + my * ex) >= hl * xp.abs(-c * ey + s * ex) + hw * xp.abs(s * ey + c * ex)
+    edge_enters = ~(sep_u | sep_w | sep_n)
+    return xp.any(edge_enters, axis=-1) | points_in_polygon(box[..., 0], box[..., 1], poly)
+
+
+def ray_polygon_distance(ox, oy, dir_x, dir_y, poly):
+    """Distance from ray origins along unit directions to polygons ``f32[..., V, 2]`` (``inf`` on a
+    miss, 0 from inside). Arguments broadcast against ``poly``'s leading axes."""
+    xp = array_module(ox, oy, dir_x, dir_y, poly)
+    p, q = polygon_edges(poly)
+    ox, oy = xp.asarray(ox)[..., None], xp.asarray(oy)[..., None]
+    dx, dy = xp.asarray(dir_x)[..., None], xp.asarray(dir_y)[..., None]
+    ex, ey = q[..., 0] - p[..., 0], q[..., 1] - p[..., 1]
+    wx, wy = p[..., 0] - ox, p[..., 1] - oy
+    denom = dx * ey - dy * ex                     # cross(d, e); 0 when parallel
+    ok = xp.abs(denom) > 1e-12
+    inv = 1.0 / xp.where(ok, denom, 1.0)
+    t = (wx * ey - wy * ex) * inv                 # along the ray
+    u = (wx * dy - wy * dx) * inv                 # along the edge, in [0, 1] on it
+    hit = ok & (t >= 0.0) & (u >= 0.0) & (u <= 1.0)
+    dist = xp.min(xp.where(hit, t, INF), axis=-1)
+    return xp.where(points_in_polygon(ox[..., 0], oy[..., 0], poly), 0.0, dist)
+
+
+def drop_repeated_vertices(points, tolerance: float = 1e-9) -> np.ndarray:
+    """``f64[k, 2]``: ``points`` without vertices that repeat the one before them (cyclically),
+    which only add zero-length edges (TPCAP files have such)."""
+    pts = np.asarray(points, np.float64).reshape(-1, 2)
+    keep = np.hypot(*(pts - np.roll(pts, 1, axis=0)).T) > tolerance
+    return pts[keep] if keep.any() else pts[:1]
+
+
+def polygon_is_simple(points) -> bool:
+    """Whether the closed polygon through ``points`` (``[n, 2]``, NumPy) has positive area and no
+    two non-adjacent edges that touch or cross (adjacent ones may only share their vertex)."""
+    pts = np.asarray(points, np.float64).reshape(-1, 2)
+    n = len(pts)
+    if n < 3:
+        return False
+    x, y = pts[:, 0], pts[:, 1]
+    if abs(0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)) <= 1e-12:
+        return False
+    a, b = pts, np.roll(pts, -1, axis=0)
+    cross = lambda o, p, q: (p[..., 0] - o[..., 0]) * (q[..., 1] - o[..., 1]) - (p[..., 1] - o[..., 1]) * (q[..., 0] - o[..., 0])
+    i, j = np.triu_indices(n, k=1)
+    adjacent = (j == i + 1) | ((i == 0) & (j == n - 1))
+    i, j = i[~adjacent], j[~adjacent]
+    d1, d2 = cross(a[j], b[j], a[i]), cross(a[j], b[j], b[i])
+    d3, d4 = cross(a[i], b[i], a[j]), cross(a[i], b[i], b[j])
+    proper = (d1 * d2 < 0) & (d3 * d4 < 0)
+    def on_segment(o, p, q, d):
+        return (d == 0) & (np.minimum(o[:, 0], p[:, 0]) <= q[:, 0]) & (q[:, 0] <= np.maximum(o[:, 0], p[:, 0])) \
+            & (np.minimum(o[:, 1], p[:, 1]) <= q[:, 1]) & (q[:, 1] <= np.maximum(o[:, 1], p[:, 1]))
+    touching = (on_segment(a[j], b[j], a[i], d1) | on_segment(a[j], b[j], b[i], d2)
+                | on_segment(a[i], b[i], a[j], d3) | on_segment(a[i], b[i], b[j], d4))
+    return not bool(np.any(proper | touching))

@@ -1,7 +1,9 @@
 """Sensors: a ray-cast LiDAR with Gaussian range noise and an ego-centred occupancy grid.
 
-Both see the lot walls, the static boxes and the moving boxes. They are pure functions of
-arrays; obstacle arrays are padded and come with boolean masks.
+Both see the lot walls, the static boxes and polygons and the moving boxes. They are pure
+functions of arrays; obstacle arrays are padded and come with boolean masks. Polygons
+(``f32[P, V, 2]``, see :mod:`jaxpark.geometry`) are optional: with none (``P = 0``, the random
+box scenarios) the sensors compile exactly as without them.
 """
 
 from __future__ import annotations
@@ -48,12 +50,20 @@ def _boxes_in_sensor_frame(origin_x, origin_y, yaw, boxes):
     return jax.lax.optimization_barrier(coef)
 
 
-def _lidar(origin_x, origin_y, yaw, coef, mask, lot, n_rays, max_range, noise_std, key):
+def _has_polygons(polygons) -> bool:
+    return polygons is not None and polygons.shape[0] > 0
+
+
+def _lidar(origin_x, origin_y, yaw, coef, mask, lot, n_rays, max_range, noise_std, key,
+           polygons=None, polygon_mask=None):
     offsets = ray_angles(n_rays)
     cos_off, sin_off = np.cos(offsets), np.sin(offsets)
     c, s = jnp.cos(yaw), jnp.sin(yaw)
-    dist = geometry.ray_wall_distance(origin_x, origin_y, c * cos_off - s * sin_off,
-                                      s * cos_off + c * sin_off, lot[0], lot[1])
+    dir_x, dir_y = c * cos_off - s * sin_off, s * cos_off + c * sin_off
+    dist = geometry.ray_wall_distance(origin_x, origin_y, dir_x, dir_y, lot[0], lot[1])
+    if _has_polygons(polygons):  # exact ray-edge tests, [R, P, V]
+        to_poly = geometry.ray_polygon_distance(origin_x, origin_y, dir_x[:, None], dir_y[:, None], polygons)
+        dist = jnp.minimum(dist, jnp.min(jnp.where(polygon_mask, to_poly, jnp.inf), axis=-1))
     if coef.shape[1]:
         px, py, cr, sr, hl, hw = coef[:, :, None]
         # Ray directions in each box frame, [B, R]; slab distances without per-axis branches.
@@ -73,7 +83,8 @@ def _lidar(origin_x, origin_y, yaw, coef, mask, lot, n_rays, max_range, noise_st
     return jnp.where(hit, jnp.clip(noisy, 0.0, max_range), max_range)
 
 
-def lidar(origin_x, origin_y, yaw, boxes, mask, lot, n_rays: int, max_range, noise_std, key):
+def lidar(origin_x, origin_y, yaw, boxes, mask, lot, n_rays: int, max_range, noise_std, key,
+          polygons=None, polygon_mask=None):
     """LiDAR ranges ``f32[n_rays]`` (metres) from a point inside the lot.
 
     Args:
@@ -83,12 +94,14 @@ def lidar(origin_x, origin_y, yaw, boxes, mask, lot, n_rays: int, max_range, noi
       n_rays: number of rays over 360 degrees (static); ray ``i`` points at ``yaw + 2 pi i / n``.
       max_range: range (m); a ray that hits nothing reads ``max_range``.
       noise_std: std (m) of the Gaussian noise added to each hit distance; ``key`` draws it.
+      polygons: optional ``f32[P, V, 2]`` static polygons; ``polygon_mask: bool[P]``.
 
     Exact slab test of every ray against every box, written as ``[B, R]`` arrays in the box
-    frames so that it vectorises.
+    frames so that it vectorises, and exact ray-edge tests against the polygons.
     """
     coef = _boxes_in_sensor_frame(origin_x, origin_y, yaw, boxes)
-    return _lidar(origin_x, origin_y, yaw, coef, mask, lot, n_rays, max_range, noise_std, key)
+    return _lidar(origin_x, origin_y, yaw, coef, mask, lot, n_rays, max_range, noise_std, key,
+                  polygons, polygon_mask)
 
 
 def grid_lattice(grid_size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -106,7 +119,7 @@ def _row_intervals(offset, slope, half, tiny=1e-9):
     return jnp.minimum(a, b), jnp.maximum(a, b)
 
 
-def _grid(center_x, center_y, yaw, coef, mask, lot, grid_size, cell_size):
+def _grid(center_x, center_y, yaw, coef, mask, lot, grid_size, cell_size, polygons=None, polygon_mask=None):
     # Along each grid row (fixed forward index) the cells inside a box form one interval of the
     # left index, so the work per (cell, box) is two comparisons with per-(row, box) bounds.
     forward, left = grid_lattice(grid_size)
@@ -130,22 +143,31 @@ def _grid(center_x, center_y, yaw, coef, mask, lot, grid_size, cell_size):
         lo, hi = lo[:, None, :], hi[:, None, :]
         inside = (cols[..., None] >= lo) & (cols[..., None] <= hi)   # [G, G, B]
         occupied = occupied | jnp.any(inside, axis=-1)
+    if _has_polygons(polygons):  # cell centres in the world, crossing test per polygon: [G, G, P]
+        c, s = jnp.cos(yaw) * cell_size, jnp.sin(yaw) * cell_size
+        px = center_x + forward * c - left * s
+        py = center_y + forward * s + left * c
+        inside = geometry.points_in_polygon(px[..., None], py[..., None], polygons) & polygon_mask
+        occupied = occupied | jnp.any(inside, axis=-1)
     return occupied.astype(jnp.float32)
 
 
-def occupancy_grid(center_x, center_y, yaw, boxes, mask, lot, grid_size: int, cell_size):
+def occupancy_grid(center_x, center_y, yaw, boxes, mask, lot, grid_size: int, cell_size,
+                   polygons=None, polygon_mask=None):
     """Ego-centred occupancy grid ``f32[grid_size, grid_size]`` of 0/1 cells.
 
     The grid is centred at ``(center_x, center_y)`` and aligned with ``yaw``: ``grid[i, j]`` is the
     cell ``i`` steps forward and ``j`` steps to the left (index 0 = rearmost / rightmost), cells of
-    ``cell_size`` metres. A cell is occupied when its centre lies inside a box or outside the lot.
+    ``cell_size`` metres. A cell is occupied when its centre lies inside a box or a polygon, or
+    outside the lot.
     """
     coef = _boxes_in_sensor_frame(center_x, center_y, yaw, boxes)
-    return _grid(center_x, center_y, yaw, coef, mask, lot, grid_size, cell_size)
+    return _grid(center_x, center_y, yaw, coef, mask, lot, grid_size, cell_size, polygons, polygon_mask)
 
 
-def sense(x, y, yaw, boxes, mask, lot, n_rays: int, max_range, noise_std, grid_size: int, cell_size, key):
+def sense(x, y, yaw, boxes, mask, lot, n_rays: int, max_range, noise_std, grid_size: int, cell_size, key,
+          polygons=None, polygon_mask=None):
     """``(lidar(...), occupancy_grid(...))`` from the same point, sharing the per-box work."""
     coef = _boxes_in_sensor_frame(x, y, yaw, boxes)
-    return (_lidar(x, y, yaw, coef, mask, lot, n_rays, max_range, noise_std, key),
-            _grid(x, y, yaw, coef, mask, lot, grid_size, cell_size))
+    return (_lidar(x, y, yaw, coef, mask, lot, n_rays, max_range, noise_std, key, polygons, polygon_mask),
+            _grid(x, y, yaw, coef, mask, lot, grid_size, cell_size, polygons, polygon_mask))

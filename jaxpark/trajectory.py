@@ -55,6 +55,12 @@ class Trajectory:
     def __len__(self) -> int:
         return len(self.t)
 
+    def shifted(self, origin) -> "Trajectory":
+        """The same trajectory translated by ``origin = (x0, y0)`` (m, float64): a case's
+        trajectory in the frame of the file the case came from (``case.origin``)."""
+        x0, y0 = (float(v) for v in origin)
+        return dataclasses.replace(self, x=self.x + x0, y=self.y + y0, info=dict(self.info))
+
     @property
     def dt(self) -> float:
         return float(self.t[1] - self.t[0]) if len(self) > 1 else 0.0
@@ -169,7 +175,8 @@ def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed:
       the heading (no sideways slip beyond the chord of an arc), curvature ``|dyaw / ds|`` within
       ``tan(max_steer) / wheelbase``, speed within ``max_speed``;
     - collision-free: the footprint at every sample and ``substeps`` interpolated poses between
-      samples stays in the lot and clear of static boxes and of moving boxes (interpolated too);
+      samples stays in the lot and clear of static boxes and polygons and of moving boxes
+      (interpolated too);
     - strict / loose parked at the last sample (DESIGN.md §4).
     """
     problems: list[str] = []
@@ -228,6 +235,9 @@ def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed:
     lot = np.asarray(case.lot)
     wall = np.asarray(geometry.box_outside_lot(feet, lot[0], lot[1]))
     static = np.any(geometry.boxes_overlap(feet[:, None], case.obstacles[None]) & case.obstacle_mask, axis=1)
+    if bool(np.any(case.polygon_mask)):
+        polygons = np.asarray(case.polygons, np.float64)[np.asarray(case.polygon_mask)]
+        static = static | np.any(geometry.box_polygon_overlap(feet[:, None], polygons[None]), axis=1)
     hits = wall | static
     if bool(np.any(case.moving_mask)) and dt > 0:
         track = moving_obstacle_track(case, n, dt)

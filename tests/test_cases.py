@@ -93,8 +93,8 @@ def test_missing_file(tmp_path):
 
 
 def test_wrong_format_tag(tmp_path):
-    msg = _error(tmp_path, [casekit.case_dict()], fmt="jaxpark-cases/2")
-    assert "format" in msg and "jaxpark-cases/2" in msg
+    msg = _error(tmp_path, [casekit.case_dict()], fmt="jaxpark-cases/9")
+    assert "format" in msg and "jaxpark-cases/9" in msg
     msg = _error(tmp_path, raw=json.dumps({"cases": [casekit.case_dict()]}))
     assert "format" in msg
     msg = _error(tmp_path, raw=json.dumps([casekit.case_dict()]))

@@ -102,7 +102,7 @@ def test_public_surface(perp_env, tmp_path):
     assert env.params.n_rays == 64 and env.params.grid_size == 16
 
 
-STATIC_PARAMS = {"scenario", "n_rays", "grid_size", "max_obstacles", "max_moving", "shield", "scan_rays", "shield_scan",
+STATIC_PARAMS = {"scenario", "n_rays", "grid_size", "max_obstacles", "max_moving", "max_polygons", "max_vertices", "shield", "scan_rays", "shield_scan",
                  "shield_substitute", "lidar_reduce", "rs_shaping", "track_moving", "finish", "finish_reach",
                  "finish_candidates", "finish_steps"}
 
