@@ -3,9 +3,15 @@
 Library functions:
 
 - :func:`draw_case` ``(ax, case, trajectory=None)``: one lot, top-down: the walls, static
-  obstacles as filled boxes, moving obstacles with their paths over the episode (dotted), the spot
-  as a dashed rectangle with an arrow for its heading, the start pose, and the trajectory coloured
-  by gear (forward / reverse) with the car's footprint every ~1 s.
+  obstacles (boxes and polygons, convex or not) filled, moving obstacles with their paths over
+  the episode (dotted), the spot as a dashed rectangle with an arrow for its heading, the start
+  pose, and the trajectory coloured by gear (forward / reverse) with the car's footprint every
+  ~1 s. A lot of any size (``case.lot``); ticks in the frame of the file the case came from.
+- TPCAP cases (``jaxpark.load_cases("Case1.csv")``) are drawn in the competition's style: dark
+  obstacles, the planning area's border, the start and goal footprints outlined, the car's
+  footprint every 0.5-1 s along the rear-axle path, axes in metres in the CSV's frame (offsets
+  from the origin, said in the axis labels, for the cases near 1e9 m), and a title with the
+  TPCAP verdict (:func:`jaxpark.tpcap.tpcap_success`), plan time, length and gear changes.
 - :func:`render_cases` ``(cases, trajectories, out)``: several lots side by side in a grid (like
   the paper's Fig. 2), each titled with its name, method, strict success and times.
 - :func:`animate` ``(case, trajectory, out_gif)``: one episode as a GIF (pillow writer): the car's
@@ -15,7 +21,8 @@ Library functions:
 
 ``render`` only draws: with ``--method`` the command line plans through the one planner
 interface, :func:`jaxpark.planners.dispatch.make_planner` (as ``python -m jaxpark.plan`` does,
-with the same ``--seed`` default, so it draws the trajectories ``plan`` writes).
+with the same ``--seed`` default, so it draws the trajectories ``plan`` writes). A case the
+planner does not solve is drawn with what it returned (a partial path) and "failed" in its title.
 
 Command line::
 
@@ -24,11 +31,12 @@ Command line::
     python -m jaxpark.render --cases FILE --method sac --policy policies/sac_mixed --seed 12345 --out sac.png
     python -m jaxpark.render --cases FILE --trajectory plans/ --out plans.png            # plan's DIR
     python -m jaxpark.render --cases FILE --case perp-003 --method hybrid_astar --out ep.gif
+    python -m jaxpark.render --cases tpcap/Case1.csv --method hybrid_astar --out case1.png   # a TPCAP case
     python -m jaxpark.render --metrics runs/a/metrics.jsonl runs/b/metrics.jsonl --out curves.png
 
 "Strict" in a title is judged by :func:`jaxpark.check_trajectory` (drivable, collision-free
-against static, moving and wall boxes, and strictly parked at the end), the same judge for every
-method.
+against static boxes and polygons, moving boxes and the walls, and strictly parked at the end),
+the same judge for every method; "success" on a TPCAP case by :func:`jaxpark.tpcap.tpcap_success`.
 """
 
 from __future__ import annotations
@@ -55,7 +63,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import FancyArrow, Patch, Polygon, Rectangle  # noqa: E402
 from matplotlib.ticker import EngFormatter  # noqa: E402
 
-from jaxpark.cases import Case, CaseError, load_cases  # noqa: E402
+from jaxpark.cases import Case, CaseError, load_cases, polygon_vertices  # noqa: E402
 from jaxpark.fileio import WriteError, atomic_write  # noqa: E402
 from jaxpark.trajectory import (Trajectory, TrajectoryCheck, check_trajectory, moving_obstacle_track,  # noqa: E402
                                 path_stats)
@@ -68,6 +76,20 @@ C_START = "#6c5ce7"
 C_MOVING = "#e69f00"
 C_FORWARD, C_REVERSE = "#0072b2", "#d55e00"
 C_OK, C_FAIL = "#1b7f3b", "#b00020"
+# The TPCAP look (the competition's figures): white planning area with a black border, dark
+# obstacles, the start and goal footprints outlined.
+C_TP_FLOOR, C_TP_OUTSIDE, C_TP_AREA = "#ffffff", "#e4e4e4", "#111111"
+C_TP_OBST, C_TP_OBST_EDGE = "#5f6368", "#202124"
+C_TP_START, C_TP_GOAL = "#009e73", "#c2185b"
+
+#: Picture styles: "lot" (jaxpark's lots), "tpcap" (the competition's figures), "auto" (by scenario).
+STYLES = ("auto", "lot", "tpcap")
+#: m of wall drawn around a jaxpark lot.
+WALL = 0.35
+#: m of view around TPCAP's planning area (obstacles outside the area are drawn up to there).
+TPCAP_MARGIN = 1.0
+#: m: an origin this far from 0 is shown as offsets from it (float labels cannot show 1e9 + 0.1).
+BIG_ORIGIN = 1e5
 
 
 # ---------------------------------------------------------------------------------------------
@@ -141,7 +163,89 @@ def _fmt_time(seconds: float) -> str:
     return f"{seconds:.2f} s"
 
 
-def _title_of(case: Case, traj: Trajectory | None, check: TrajectoryCheck | None, method: str | None):
+def style_of(case: Case, style: str = "auto") -> str:
+    """The look of a case's picture: ``"tpcap"`` (the competition's figures) for a TPCAP case,
+    else ``"lot"``; an explicit ``"lot"`` / ``"tpcap"`` is kept."""
+    if style not in STYLES:
+        raise ValueError(f"style must be one of {', '.join(STYLES)}, got {style!r}")
+    if style == "auto":
+        return "tpcap" if case.scenario == "tpcap" else "lot"
+    return style
+
+
+def polygons_of(case: Case) -> list[np.ndarray]:
+    """The real polygon obstacles of ``case``, each its vertices ``f64[n, 2]`` in order (the
+    padding dropped); ``[]`` for a case without polygons."""
+    polygons = getattr(case, "polygons", None)
+    if polygons is None or not np.size(polygons):
+        return []
+    mask = np.asarray(case.polygon_mask, bool)
+    return [polygon_vertices(p) for p in np.asarray(polygons, np.float64)[mask]]
+
+
+def goal_footprint(case: Case) -> np.ndarray:
+    """The car's footprint box ``(x, y, yaw, length, width)`` centred in the spot on its heading
+    (for a TPCAP case: the footprint at the goal pose, the spot less its growth)."""
+    spot = np.asarray(case.spot, np.float64)
+    return np.array([spot[0], spot[1], spot[2], float(case.car.length), float(case.car.width)])
+
+
+def _origin(case: Case) -> tuple[float, float]:
+    origin = getattr(case, "origin", None) or (0.0, 0.0)
+    return float(origin[0]), float(origin[1])
+
+
+def _nice_step(span: float, max_ticks: int = 7) -> float:
+    for step in (0.5, 1.0, 2.0, 2.5, 5.0, 10.0, 20.0, 25.0, 50.0, 100.0, 200.0, 250.0, 500.0):
+        if span / step <= max_ticks:
+            return step
+    return 10.0 ** math.ceil(math.log10(span / max_ticks))
+
+
+def _frame_axes(ax, case: Case, xlim, ylim, labelled: bool) -> None:
+    """Ticks and labels in the frame of the file the case came from (``case.origin`` added to
+    the case's coordinates). An origin of :data:`BIG_ORIGIN` m or more (TPCAP cases near 1e9 m,
+    where float labels cannot show centimetres) is shown as offsets from the origin instead,
+    and the axis label says so."""
+    ox, oy = _origin(case)
+    big = max(abs(ox), abs(oy)) >= BIG_ORIGIN
+    for axis, (lo, hi), o, name in ((ax.xaxis, xlim, ox, "x"), (ax.yaxis, ylim, oy, "y")):
+        shift = 0.0 if big else o
+        step = _nice_step(hi - lo)
+        k0, k1 = math.ceil((lo + shift) / step - 1e-9), math.floor((hi + shift) / step + 1e-9)
+        values = np.arange(k0, k1 + 1) * step
+        axis.set_ticks(values - shift)
+        axis.set_ticklabels([f"{v + 0.0:g}" for v in values])
+        if big:
+            axis.set_label_text(f"{name} − {name}₀ (m), {name}₀ = {o:.3f} m", fontsize=7, color="#555555")
+        elif labelled or o:
+            axis.set_label_text(f"{name} (m)", fontsize=7, color="#555555")
+
+
+def _tpcap_verdict(case: Case, traj: Trajectory) -> dict:
+    """:func:`jaxpark.tpcap.tpcap_success` of ``traj``, with a short reason when it fails."""
+    from jaxpark.tpcap import POSITION_TOLERANCE, YAW_TOLERANCE_DEG, tpcap_success
+
+    if len(traj) < 2:
+        return {"success": False, "reason": "no path"}
+    verdict = dict(tpcap_success(case, traj))
+    reason = ""
+    if not verdict["success"]:
+        problems = " ".join(verdict.get("problems", []))
+        if "collides" in problems or "leaves" in problems or "outside" in problems:
+            reason = "collision"
+        elif not verdict.get("valid", True):
+            reason = "not drivable"
+        elif verdict["goal_error_m"] > POSITION_TOLERANCE or verdict["goal_error_deg"] > YAW_TOLERANCE_DEG:
+            reason = f"{verdict['goal_error_m']:.2f} m, {verdict['goal_error_deg']:.1f}° off the goal"
+        elif not verdict["stopped"]:
+            reason = "not stopped"
+    verdict["reason"] = reason
+    return verdict
+
+
+def _title_of(case: Case, traj: Trajectory | None, check: TrajectoryCheck | None, method: str | None,
+              style: str = "lot"):
     name = case.name or "case"
     if traj is None:
         scen = f" ({case.scenario})" if case.scenario else ""
@@ -149,14 +253,27 @@ def _title_of(case: Case, traj: Trajectory | None, check: TrajectoryCheck | None
     method = method or traj.method or "trajectory"
     line1 = f"{name} · {method}"
     parts = []
+    if style == "tpcap":
+        verdict = _tpcap_verdict(case, traj)
+        ok = bool(verdict["success"])
+        parts.append("success ✓" if ok else ("failed: " + verdict["reason"] if verdict["reason"] else "failed"))
+        if traj.time_s:
+            parts.append(f"plan {_fmt_time(traj.time_s)}")
+        if len(traj) > 1:
+            length, shifts = path_stats(traj)
+            parts.append(f"{length:.1f} m")
+            parts.append(f"{shifts} gear change{'' if shifts == 1 else 's'}")
+        return line1 + "\n" + " · ".join(parts), (C_OK if ok else C_FAIL)
     if check is not None:
         parts.append("strict ✓" if check.strict else ("loose ✓, strict ✗" if check.loose else "strict ✗"))
         if not check.collision_free:
             parts.append("collision")
     if traj.time_s:
         parts.append(f"plan {_fmt_time(traj.time_s)}")
-    if len(traj):
+    if len(traj) > 1:
         parts.append(f"drive {traj.t[-1] - traj.t[0]:.1f} s")
+    else:
+        parts.append("no path")
     colour = C_WALL if check is None else (C_OK if check.strict else C_FAIL)
     return line1 + ("\n" + " · ".join(parts) if parts else ""), colour
 
@@ -185,48 +302,80 @@ def _draw_arrow(ax, x, y, yaw, length, colour, width=0.12, zorder=5, alpha=1.0):
                             length_includes_head=True, color=colour, zorder=zorder, alpha=alpha, lw=0))
 
 
+def view_limits(case: Case, style: str = "auto") -> tuple[tuple[float, float], tuple[float, float]]:
+    """``(xlim, ylim)`` of a case's picture in the case's frame: the lot (``case.lot``, any size)
+    and its wall (``"lot"``) or a 1 m margin around TPCAP's planning area (``"tpcap"``)."""
+    lot_w, lot_h = (float(v) for v in np.asarray(case.lot))
+    pad = (WALL + 0.1) if style_of(case, style) == "lot" else TPCAP_MARGIN
+    return (-pad, lot_w + pad), (-pad, lot_h + pad)
+
+
 def draw_case(ax, case: Case, trajectory: Trajectory | None = None, *, check: TrajectoryCheck | None = None,
-              method: str | None = None, title: str | bool | None = True, footprint_every_s: float = 1.0,
+              method: str | None = None, title: str | bool | None = True, footprint_every_s: float | None = None,
               moving_horizon_s: float = 20.0, dt: float = 0.1, show_footprints: bool = True,
-              show_path: bool = True, show_end: bool = True, moving_at_start: bool = True) -> None:
+              show_path: bool = True, show_end: bool = True, moving_at_start: bool = True,
+              style: str = "auto") -> None:
     """Draws one lot (and a trajectory on it) top-down on a matplotlib ``ax``.
 
     Args:
-      case: an unbatched :class:`~jaxpark.cases.Case`.
+      case: an unbatched :class:`~jaxpark.cases.Case`; its lot may have any size (the axes
+        follow ``case.lot``), its static obstacles are boxes and polygons (convex or not), both
+        filled; ticks are in the frame of the file it came from (``case.origin`` added).
       trajectory: optional :class:`~jaxpark.trajectory.Trajectory` (rear-axle poses); its path is
         coloured by gear (forward blue, reverse vermilion) and the car's footprint is drawn every
-        ``footprint_every_s`` seconds and at the end.
+        ``footprint_every_s`` seconds (default 1 s; 0.5 s on a TPCAP case driven in 40 s or less)
+        and at the end.
       check: the :func:`~jaxpark.check_trajectory` result for the title and the collision mark
         (a red footprint and cross where the first collision happens); computed when ``None`` and
         a trajectory is given; ``False`` skips it.
       method: the method name for the title (default: ``trajectory.method``).
-      title: ``True`` for the default title (name, method, strict success, plan and drive time),
-        a string for a custom one, ``False``/``None`` for none.
+      title: ``True`` for the default title (name, method, strict success, plan and drive time;
+        on a TPCAP case: TPCAP success, plan time, length and gear changes), a string for a
+        custom one, ``False``/``None`` for none.
       moving_horizon_s: how far the paths of moving obstacles are drawn without a trajectory
         (with one they cover the episode).
       moving_at_start: draw the moving boxes filled at their t = 0 place (else only outlined,
         as :func:`animate` does, which draws them moving).
+      style: ``"lot"`` (jaxpark's lots: walls, the spot dashed), ``"tpcap"`` (the competition's
+        figures: obstacles dark grey, the planning area's border, the start and goal footprints
+        outlined, axes labelled in metres) or ``"auto"`` (``"tpcap"`` for a TPCAP case).
     """
+    style = style_of(case, style)
+    tp = style == "tpcap"
     if check is None and trajectory is not None and len(trajectory):
         check = check_trajectory(case, trajectory)
     check = check or None  # False: not judged
     lot_w, lot_h = (float(v) for v in np.asarray(case.lot))
-    wall = 0.35
-    ax.add_patch(Rectangle((-wall, -wall), lot_w + 2 * wall, lot_h + 2 * wall, facecolor=C_WALL, edgecolor="none", zorder=0))
-    ax.add_patch(Rectangle((0, 0), lot_w, lot_h, facecolor=C_FLOOR, edgecolor="none", zorder=0.1))
+    xlim, ylim = view_limits(case, style)
+    if tp:
+        ax.set_facecolor(C_TP_OUTSIDE)
+        ax.add_patch(Rectangle((0, 0), lot_w, lot_h, facecolor=C_TP_FLOOR, edgecolor="none", zorder=0.1))
+        ax.add_patch(Rectangle((0, 0), lot_w, lot_h, fill=False, edgecolor=C_TP_AREA, lw=1.4, zorder=3.5))
+        obst_face, obst_edge = C_TP_OBST, C_TP_OBST_EDGE
+    else:
+        ax.add_patch(Rectangle((-WALL, -WALL), lot_w + 2 * WALL, lot_h + 2 * WALL, facecolor=C_WALL,
+                               edgecolor="none", zorder=0))
+        ax.add_patch(Rectangle((0, 0), lot_w, lot_h, facecolor=C_FLOOR, edgecolor="none", zorder=0.1))
+        obst_face, obst_edge = C_OBST, C_OBST_EDGE
 
-    # Static obstacles.
+    # Static obstacles: boxes and polygons (any simple polygon, non-convex ones too).
     obstacles = np.asarray(case.obstacles)[np.asarray(case.obstacle_mask, bool)]
-    if len(obstacles):
-        ax.add_collection(PolyCollection(_corners(obstacles), closed=True, facecolors=C_OBST,
-                                         edgecolors=C_OBST_EDGE, linewidths=0.8, zorder=2))
+    shapes = [c for c in _corners(obstacles)] if len(obstacles) else []
+    shapes += polygons_of(case)
+    if shapes:
+        ax.add_collection(PolyCollection(shapes, closed=True, facecolors=obst_face, edgecolors=obst_edge,
+                                         linewidths=0.8, zorder=2))
 
-    # The spot: dashed rectangle and heading arrow.
     spot = np.asarray(case.spot, np.float64)
-    _draw_box(ax, spot, fill=True, facecolor=C_SPOT, alpha=0.10, edgecolor="none", zorder=1)
-    _draw_box(ax, spot, fill=False, edgecolor=C_SPOT, linestyle=(0, (4, 2.5)), linewidth=1.6, zorder=3)
-    _draw_arrow(ax, spot[0] - 0.25 * spot[3] * math.cos(spot[2]), spot[1] - 0.25 * spot[3] * math.sin(spot[2]),
-                spot[2], 0.5 * spot[3], C_SPOT, width=0.1, zorder=3, alpha=0.9)
+    if tp:  # the goal footprint, outlined, with its heading
+        goal = goal_footprint(case)
+        _draw_box(ax, goal, fill=False, edgecolor=C_TP_GOAL, linewidth=1.6, zorder=6.5)
+        _draw_arrow(ax, goal[0], goal[1], goal[2], 0.45 * goal[3], C_TP_GOAL, width=0.09, zorder=6.5)
+    else:  # the spot: dashed rectangle and heading arrow
+        _draw_box(ax, spot, fill=True, facecolor=C_SPOT, alpha=0.10, edgecolor="none", zorder=1)
+        _draw_box(ax, spot, fill=False, edgecolor=C_SPOT, linestyle=(0, (4, 2.5)), linewidth=1.6, zorder=3)
+        _draw_arrow(ax, spot[0] - 0.25 * spot[3] * math.cos(spot[2]), spot[1] - 0.25 * spot[3] * math.sin(spot[2]),
+                    spot[2], 0.5 * spot[3], C_SPOT, width=0.1, zorder=3, alpha=0.9)
 
     # Moving obstacles: box at t = 0, dotted path of the centre, faint box at the end.
     n_moving = int(np.asarray(case.moving_mask).sum())
@@ -247,13 +396,19 @@ def draw_case(ax, case: Case, trajectory: Trajectory | None = None, *, check: Tr
     # Start pose.
     start = np.asarray(case.start, np.float64)
     foot0 = _footprints(case, *start)[0]
-    _draw_box(ax, foot0, facecolor=C_START, alpha=0.18, edgecolor="none", zorder=3)
-    _draw_box(ax, foot0, fill=False, edgecolor=C_START, lw=1.4, zorder=6)
-    _draw_arrow(ax, foot0[0], foot0[1], start[2], 0.45 * foot0[3], C_START, width=0.09, zorder=6)
+    if tp:
+        _draw_box(ax, foot0, fill=False, edgecolor=C_TP_START, lw=1.6, zorder=6.5)
+        _draw_arrow(ax, foot0[0], foot0[1], start[2], 0.45 * foot0[3], C_TP_START, width=0.09, zorder=6.5)
+    else:
+        _draw_box(ax, foot0, facecolor=C_START, alpha=0.18, edgecolor="none", zorder=3)
+        _draw_box(ax, foot0, fill=False, edgecolor=C_START, lw=1.4, zorder=6)
+        _draw_arrow(ax, foot0[0], foot0[1], start[2], 0.45 * foot0[3], C_START, width=0.09, zorder=6)
 
     if trajectory is not None and len(trajectory):
         traj = trajectory
         gear = _sample_gear(traj)
+        if footprint_every_s is None:
+            footprint_every_s = 0.5 if tp and traj.t[-1] - traj.t[0] <= 40.0 else 1.0
         if show_footprints and len(traj) > 1:
             every = max(1, int(round(footprint_every_s / max(traj.dt, 1e-9)))) if footprint_every_s > 0 else 0
             idx = list(range(every, len(traj) - 1, every)) if every else []
@@ -267,12 +422,13 @@ def draw_case(ax, case: Case, trajectory: Trajectory | None = None, *, check: Tr
             segs = np.stack([pts[:-1], pts[1:]], axis=1)
             seg_gear = _gear_signs(traj)
             cols = [C_FORWARD if g > 0 else C_REVERSE for g in seg_gear]
-            ax.add_collection(LineCollection(segs, colors=cols, linewidths=2.0, zorder=7, capstyle="round"))
-        if show_end:  # final pose
+            ax.add_collection(LineCollection(segs, colors=cols, linewidths=1.6 if tp else 2.0, zorder=7,
+                                             capstyle="round"))
+        if show_end and len(traj) > 1:  # final pose
             end_foot = _footprints(case, traj.x[-1], traj.y[-1], traj.yaw[-1])[0]
             end_col = C_FORWARD if gear[-1] > 0 else C_REVERSE
-            _draw_box(ax, end_foot, facecolor=end_col, alpha=0.28, edgecolor="none", zorder=5)
-            _draw_box(ax, end_foot, fill=False, edgecolor=end_col, lw=1.5, zorder=6)
+            _draw_box(ax, end_foot, facecolor=end_col, alpha=0.15 if tp else 0.28, edgecolor="none", zorder=5)
+            _draw_box(ax, end_foot, fill=False, edgecolor=end_col, lw=1.2 if tp else 1.5, zorder=6)
             _draw_arrow(ax, end_foot[0], end_foot[1], traj.yaw[-1], 0.45 * end_foot[3], end_col, width=0.09, zorder=6)
         hit = _collision_index(check, traj) if check and show_end else None
         if hit is not None:
@@ -280,12 +436,10 @@ def draw_case(ax, case: Case, trajectory: Trajectory | None = None, *, check: Tr
             _draw_box(ax, foot, fill=False, edgecolor=C_FAIL, lw=2.0, zorder=8)
             ax.plot(foot[0], foot[1], marker="X", color=C_FAIL, markersize=9, markeredgecolor="white", zorder=9)
 
-    ax.set_xlim(-wall - 0.1, lot_w + wall + 0.1)
-    ax.set_ylim(-wall - 0.1, lot_h + wall + 0.1)
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
     ax.set_aspect("equal")
-    ticks = np.arange(0, max(lot_w, lot_h) + 1e-6, 5.0)
-    ax.set_xticks(ticks[ticks <= lot_w + 1e-6])
-    ax.set_yticks(ticks[ticks <= lot_h + 1e-6])
+    _frame_axes(ax, case, xlim, ylim, labelled=tp)
     ax.tick_params(labelsize=7, length=2, colors="#666666")
     for s in ax.spines.values():
         s.set_visible(False)
@@ -293,14 +447,22 @@ def draw_case(ax, case: Case, trajectory: Trajectory | None = None, *, check: Tr
         if isinstance(title, str):
             ax.set_title(title, fontsize=9)
         else:
-            text, colour = _title_of(case, trajectory, check, method)
+            text, colour = _title_of(case, trajectory, check, method, style)
             ax.set_title(text, fontsize=9, color=colour)
 
 
-def _legend_handles(with_trajectory: bool, with_moving: bool):
-    handles = [Patch(facecolor=C_OBST, edgecolor=C_OBST_EDGE, label="obstacle"),
-               Patch(facecolor=C_SPOT, alpha=0.25, edgecolor=C_SPOT, linestyle="--", label="spot"),
-               Patch(facecolor=C_START, alpha=0.3, edgecolor=C_START, label="start")]
+def _legend_handles(with_trajectory: bool, with_moving: bool, styles: Sequence[str] = ("lot",)):
+    handles = []
+    if "lot" in styles:
+        handles += [Patch(facecolor=C_OBST, edgecolor=C_OBST_EDGE, label="obstacle"),
+                    Patch(facecolor=C_SPOT, alpha=0.25, edgecolor=C_SPOT, linestyle="--", label="spot"),
+                    Patch(facecolor=C_START, alpha=0.3, edgecolor=C_START, label="start")]
+    if "tpcap" in styles:
+        both = " (TPCAP)" if "lot" in styles else ""
+        handles += [Patch(facecolor=C_TP_OBST, edgecolor=C_TP_OBST_EDGE, label="obstacle" + both),
+                    Patch(facecolor="none", edgecolor=C_TP_AREA, label="planning area"),
+                    Patch(facecolor="none", edgecolor=C_TP_START, lw=1.5, label="start" + both),
+                    Patch(facecolor="none", edgecolor=C_TP_GOAL, lw=1.5, label="goal")]
     if with_moving:
         handles.append(Line2D([], [], color=C_MOVING, linestyle=":", marker="s", markersize=6, label="moving obstacle"))
     if with_trajectory:
@@ -309,13 +471,24 @@ def _legend_handles(with_trajectory: bool, with_moving: bool):
     return handles
 
 
+def _panel_aspect(cases: Sequence[Case], styles: Sequence[str]) -> float:
+    """Height / width of the panels: the tallest lot's view, within [0.45, 2.2]."""
+    ratios = []
+    for case, style in zip(cases, styles):
+        (x0, x1), (y0, y1) = view_limits(case, style)
+        ratios.append((y1 - y0) / (x1 - x0))
+    return float(np.clip(max(ratios), 0.45, 2.2))
+
+
 def render_cases(cases: Sequence[Case], trajectories: Sequence[Trajectory | None] | None = None,
                  out: str | os.PathLike = "cases.png", *, methods: Sequence[str | None] | None = None,
                  checks: Sequence[TrajectoryCheck | None] | None = None, ncols: int | None = None,
-                 panel_inches: float = 3.6, dpi: int = 130, suptitle: str | None = None) -> str:
+                 panel_inches: float | None = None, dpi: int = 130, suptitle: str | None = None,
+                 style: str = "auto") -> str:
     """Draws ``cases`` (with their ``trajectories``, ``None`` entries allowed) side by side in a
     grid and saves the figure to ``out`` (any format matplotlib writes: .png, .pdf, .svg).
-    Returns ``out``."""
+    ``panel_inches`` is a panel's width (default 3.6, 5.5 for a single TPCAP case); its height
+    follows the lots' shape. ``style`` as :func:`draw_case`'s. Returns ``out``."""
     cases = list(cases)
     if not cases:
         raise ValueError("render_cases needs at least one case")
@@ -324,23 +497,33 @@ def render_cases(cases: Sequence[Case], trajectories: Sequence[Trajectory | None
         raise ValueError(f"{len(cases)} cases but {len(trajectories)} trajectories")
     methods = list(methods) if methods is not None else [None] * len(cases)
     checks = list(checks) if checks is not None else [None] * len(cases)
+    styles = [style_of(c, style) for c in cases]
     n = len(cases)
+    if panel_inches is None:
+        panel_inches = 5.5 if n == 1 and styles[0] == "tpcap" else 3.6
     ncols = ncols or (n if n <= 3 else (2 if n == 4 else 3))
     ncols = min(ncols, n)
     nrows = math.ceil(n / ncols)
     has_traj = any(t is not None for t in trajectories)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(panel_inches * ncols, panel_inches * nrows + 0.55 + (0.3 if has_traj else 0)),
-                             squeeze=False)
+    aspect = _panel_aspect(cases, styles)
+    labels = "tpcap" in styles                     # axis labels: less width, more height a panel
+    extra = 0.55 + (0.3 if has_traj else 0) + (0.45 * nrows if labels else 0)
+    height = (panel_inches - (0.6 if labels else 0.0)) * aspect * nrows + extra
+    fig, axes = plt.subplots(nrows, ncols, figsize=(panel_inches * ncols, height), squeeze=False)
     for i, ax in enumerate(axes.flat):
         if i >= n:
             ax.axis("off")
             continue
-        draw_case(ax, cases[i], trajectories[i], check=checks[i], method=methods[i])
+        draw_case(ax, cases[i], trajectories[i], check=checks[i], method=methods[i], style=styles[i])
     with_moving = any(int(np.asarray(c.moving_mask).sum()) for c in cases)
-    fig.legend(handles=_legend_handles(has_traj, with_moving), loc="lower center", ncol=6, fontsize=8, frameon=False)
+    handles = _legend_handles(has_traj, with_moving, sorted(set(styles)))
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 7 if ncols > 1 else 4), fontsize=8,
+               frameon=False)
     if suptitle:
         fig.suptitle(suptitle, fontsize=11)
-    fig.tight_layout(rect=(0, 0.05 if nrows == 1 else 0.035, 1, 0.96 if suptitle else 1))
+    rows_of_legend = math.ceil(len(handles) / min(len(handles), 7 if ncols > 1 else 4))
+    bottom = (0.05 if nrows == 1 else 0.035) * (1 + 0.6 * (rows_of_legend - 1))
+    fig.tight_layout(rect=(0, min(bottom, 0.2), 1, 0.96 if suptitle else 1))
     out = os.fspath(out)
     _save_figure(fig, out, dpi)
     return out
@@ -348,11 +531,12 @@ def render_cases(cases: Sequence[Case], trajectories: Sequence[Trajectory | None
 
 def animate(case: Case, trajectory: Trajectory | None, out_gif: str | os.PathLike, *, fps: float | None = None,
             max_frames: int = 120, dpi: int = 80, inches: float = 5.0, duration_s: float = 10.0,
-            dt: float = 0.1, method: str | None = None) -> str:
+            dt: float = 0.1, method: str | None = None, style: str = "auto") -> str:
     """Animates one episode to a GIF (matplotlib's pillow writer): the car's footprint drives the
     trajectory and the moving obstacles move; the path is drawn faintly behind. Without a
     trajectory only the moving obstacles move (for ``duration_s``). Frames are every k-th sample
-    (at most ``max_frames``), played at about real time (``fps``, at most 20). Returns the path."""
+    (at most ``max_frames``), played at about real time (``fps``, at most 20). ``inches`` is the
+    width (the height follows the lot's shape); ``style`` as :func:`draw_case`'s. Returns the path."""
     out_gif = os.fspath(out_gif)
     if trajectory is not None and len(trajectory):
         n, step = len(trajectory), (trajectory.dt or dt)
@@ -363,10 +547,12 @@ def animate(case: Case, trajectory: Trajectory | None, out_gif: str | os.PathLik
     if frames[-1] != n - 1:
         frames.append(n - 1)
     fps = fps or min(20.0, 1.0 / (step * stride))
-    fig, ax = plt.subplots(figsize=(inches, inches + 0.4))
+    aspect = _panel_aspect([case], [style_of(case, style)])
+    labels = 0.35 if style_of(case, style) == "tpcap" else 0.0
+    fig, ax = plt.subplots(figsize=(inches, inches * aspect + 0.4 + labels))
     check = check_trajectory(case, trajectory) if trajectory is not None else None
     draw_case(ax, case, trajectory, check=check, method=method, show_footprints=False, show_end=False,
-              moving_at_start=False)
+              moving_at_start=False, style=style)
     # Fade the drawn path: the moving car is the subject.
     for coll in ax.collections:
         if isinstance(coll, LineCollection):
@@ -578,7 +764,44 @@ def _plan(cases: list[Case], method: str, policy: str | None, hybrid_config: str
         got = getattr(planner.policy, "method", method)
         if got and got != method:
             warnings.warn(f"{policy} holds a {got!r} policy, drawn as --method {method}")
-    return list(planner.plan(cases))
+    out: list[Trajectory] = []
+    while len(out) < len(cases):
+        # A planner that raises on a case does not stop the picture: that case is drawn as
+        # failed (its start pose only, the error in the trajectory's info) and planning goes on
+        # with the cases after it.
+        plans = planner.plan(cases[len(out):])
+        try:
+            for traj in plans:
+                out.append(traj)
+                if len(out) == len(cases):
+                    break
+        except Exception as e:  # noqa: BLE001 - reported, drawn as a failure
+            case = cases[len(out)]
+            print(f"warning: {method} failed on case {case.name!r}: {type(e).__name__}: {e}", file=sys.stderr)
+            out.append(_no_path(case, method, f"planner error: {type(e).__name__}: {e}"))
+        else:
+            if len(out) < len(cases):
+                raise ValueError(f"the {method} planner returned {len(out)} trajectories for {len(cases)} cases")
+    return out
+
+
+def _no_path(case: Case, method: str, failure: str) -> Trajectory:
+    """A one-sample trajectory at the start pose: a case the planner gave no path for."""
+    x, y, yaw = (np.array([float(v)]) for v in np.asarray(case.start, np.float64))
+    return Trajectory(t=np.zeros(1), x=x, y=y, yaw=yaw, v=np.zeros(1), steer=np.zeros(1), success=False,
+                      collision=False, time_s=0.0, method=method, info={"failure": failure})
+
+
+def _to_case_frame(case: Case, traj: Trajectory) -> Trajectory:
+    """``traj`` in the case's frame: one saved in the file's frame (it starts at the start pose
+    plus ``case.origin``, as :meth:`Trajectory.shifted` writes it) is shifted back."""
+    ox, oy = _origin(case)
+    if not (ox or oy) or not len(traj):
+        return traj
+    sx, sy = (float(v) for v in np.asarray(case.start, np.float64)[:2])
+    if math.hypot(traj.x[0] - sx, traj.y[0] - sy) > 0.01 and math.hypot(traj.x[0] - sx - ox, traj.y[0] - sy - oy) <= 0.01:
+        return traj.shifted((-ox, -oy))
+    return traj
 
 
 def _trajectories_from(path: str, cases: Sequence[Case]) -> tuple[list[Trajectory | None], str | None]:
@@ -604,7 +827,7 @@ def _trajectories_from(path: str, cases: Sequence[Case]) -> tuple[list[Trajector
                 warnings.warn(f"no trajectory for case {c.name!r} in {path} (looked for {c.name}.json / {c.name}.csv)")
                 out.append(None)
                 continue
-            traj = Trajectory.load(found[0])
+            traj = _to_case_frame(c, Trajectory.load(found[0]))
             if not traj.time_s and c.name in times:
                 traj.time_s = times[c.name]
             if not traj.method and method:
@@ -618,7 +841,7 @@ def _trajectories_from(path: str, cases: Sequence[Case]) -> tuple[list[Trajector
     if len(cases) != 1:
         raise ValueError(f"--trajectory {path} is one trajectory but {len(cases)} cases are selected; "
                          f"pick one with --case NAME (or give a directory of NAME.csv files)")
-    return [Trajectory.load(path)], None
+    return [_to_case_frame(cases[0], Trajectory.load(path))], None
 
 
 def _ensure_dir(path: str) -> None:
@@ -655,7 +878,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m jaxpark.render", description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Examples:\n" + "\n".join(l for l in __doc__.splitlines() if l.strip().startswith("python -m jaxpark.render")))
-    parser.add_argument("--cases", help="a jaxpark-cases/1 JSON file")
+    parser.add_argument("--cases", metavar="FILE",
+                        help="a case file: jaxpark-cases/1 or /2 JSON, or a TPCAP benchmark CSV (one case, e.g. Case1.csv)")
     parser.add_argument("--case", action="append", metavar="NAME",
                         help="draw only this case (repeatable); default: the first --max-cases cases of the file")
     parser.add_argument("--max-cases", type=int, default=6, help="at most this many cases when --case is omitted (default 6)")
@@ -723,9 +947,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                                ncols=args.ncols, dpi=args.dpi or 130)
             for c, t, k in zip(cases, trajectories, checks):
                 if t is not None:
-                    length, shifts = path_stats(t)
-                    print(f"{c.name:>14}  strict={int(k.strict)} loose={int(k.loose)} collision={int(not k.collision_free)} "
-                          f"plan={t.time_s:.3f}s drive={t.t[-1]:.1f}s length={length:.1f}m shifts={shifts}")
+                    length, shifts = path_stats(t) if len(t) > 1 else (0.0, 0)
+                    line = (f"{c.name:>14}  strict={int(k.strict)} loose={int(k.loose)} collision={int(not k.collision_free)} "
+                            f"plan={t.time_s:.3f}s drive={t.t[-1] - t.t[0]:.1f}s length={length:.1f}m shifts={shifts}")
+                    if style_of(c) == "tpcap":
+                        verdict = _tpcap_verdict(c, t)
+                        line += f" tpcap_success={int(verdict['success'])}"
+                        if "goal_error_m" in verdict:
+                            line += f" goal_error={verdict['goal_error_m']:.3f}m/{verdict['goal_error_deg']:.2f}deg"
+                    failure = (t.info or {}).get("failure")
+                    print(line + (f"  ({failure})" if failure else ""))
         print(f"wrote {out}")
         return 0
     except (CaseError, OSError, ValueError, ImportError) as e:   # ConfigError is a ValueError

@@ -8,6 +8,7 @@ Kept small for a loaded 2-core machine: one sampled perpendicular case file with
 short rollout of a constant policy (cheap sensors), hand-made trajectories, a handful of GIF frames.
 """
 
+import dataclasses
 import json
 import math
 
@@ -728,6 +729,298 @@ def test_animate_without_trajectory_moves_the_pedestrians(tmp_path, saved):
     # and no car is drawn
     for img in imgs:
         assert near(img, over(render.C_FORWARD, 0.55, render.C_FLOOR), 10).sum() == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Polygon obstacles, lots of other sizes, TPCAP cases.
+
+# A U (non-convex: its notch, x 20..24 and y 4..10, is open at the top) and a triangle, in a
+# 30 m x 12 m lot.
+U_SHAPE = [[18.0, 2.0], [26.0, 2.0], [26.0, 10.0], [24.0, 10.0], [24.0, 4.0], [20.0, 4.0], [20.0, 10.0], [18.0, 10.0]]
+TRIANGLE = [[12.0, 9.0], [16.0, 9.0], [14.0, 11.5]]
+U_INSIDE = [(19.0, 6.0), (25.0, 6.0), (22.0, 3.0), (19.0, 9.5), (25.0, 2.5)]     # in its arms and base
+U_NOTCH = [(22.0, 7.0), (21.0, 5.0), (23.0, 9.5), (22.0, 4.6)]                   # in the notch
+TRIANGLE_INSIDE = [(14.0, 10.0), (13.0, 9.3), (15.0, 9.3), (14.0, 10.6)]
+
+
+def _shoelace(points):
+    x, y = np.asarray(points, float).T
+    return 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+@pytest.fixture(scope="module")
+def poly_lot(tmp_path_factory):
+    """BASE_CASE in a 30 m x 12 m lot with the U and the triangle (a ``jaxpark-cases/2`` file)."""
+    d = tmp_path_factory.mktemp("poly")
+    case = casekit.case_dict(name="poly", lot={"width": 30.0, "height": 12.0}, moving=[],
+                             polygons=[{"vertices": U_SHAPE}, {"vertices": TRIANGLE}])
+    path = casekit.write(d / "poly.json", [case], fmt="jaxpark-cases/2")
+    (case,) = jaxpark.load_cases(path)
+    assert int(np.asarray(case.polygon_mask).sum()) == 2
+    return path, case
+
+
+def _poly_checks(img, m, ax, fill, floor, tol=3):
+    """The U's arms and the triangle filled with ``fill``, the U's notch bare ``floor``."""
+    for pts in (U_INSIDE, TRIANGLE_INSIDE):
+        r, c = m.px(ax, *np.asarray(pts).T)
+        assert np.all(near(img[r, c], fill, tol)), img[r, c]
+    r, c = m.px(ax, *np.asarray(U_NOTCH).T)
+    assert np.all(near(img[r, c], floor, tol)), img[r, c]
+
+
+def test_polygon_obstacles_filled_notch_bare(tmp_path, poly_lot):
+    """Polygons are filled like the static boxes, with their edge colour around them; a
+    non-convex one is filled only inside (its notch is floor); the 30 x 12 m lot sets the axes."""
+    _, case = poly_lot
+    img, m, ax = _draw(tmp_path, case, title=False, inches=6.0)
+    _poly_checks(img, m, ax, render.C_OBST, render.C_FLOOR)
+    # the obstacle colour covers the box's and the polygons' area (less their 1 px edge rings)
+    box = _real(case.obstacles, case.obstacle_mask)[0]
+    area = (box[3] * box[4] + _shoelace(U_SHAPE) + _shoelace(TRIANGLE)) * m.scale(ax) ** 2
+    count = near(img, render.C_OBST, 3).sum()
+    assert 0.8 * area < count < 1.02 * area, (count, area)
+    # the outline runs along the notch's inner edges (x = 20 and x = 24, y 4..10)
+    ys = np.linspace(4.5, 9.5, 10)
+    r, c = m.px(ax, np.r_[np.full(10, 20.0), np.full(10, 24.0)], np.r_[ys, ys])
+    assert found_at(img, r, c, render.C_OBST_EDGE, 30).mean() > 0.9
+    # the axes follow case.lot: 30 m wide, 12 m high (plus the wall), walls at x = 30 and y = 12
+    assert ax.get_xlim() == pytest.approx((-render.WALL - 0.1, 30.0 + render.WALL + 0.1))
+    assert ax.get_ylim() == pytest.approx((-render.WALL - 0.1, 12.0 + render.WALL + 0.1))
+    r, c = m.px(ax, [30.18, 15.0, 28.0], [6.0, 12.18, 11.0])
+    assert np.all(near(img[r[:2], c[:2]], render.C_WALL, 2)) and near(img[r[2], c[2]], render.C_FLOOR, 2)
+    assert [float(t) for t in ax.get_xticks()] == [0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0]
+    assert [float(t) for t in ax.get_yticks()] == [0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0]
+
+
+def test_polygons_in_every_figure_kind(tmp_path, poly_lot, saved):
+    """A grid (render_cases, with a trajectory beside a bare lot), the CLI and a GIF draw the
+    polygons too, each at its place."""
+    path, case = poly_lot
+    out = tmp_path / "grid.png"
+    render.render_cases([case, case], [_forward_then_reverse(), None], out)
+    img = read_rgb(out)
+    fig = saved[-1]
+    m = Mapping(fig, img.shape)
+    panels = _panels(fig)
+    assert len(panels) == 2
+    for ax in panels:
+        _poly_checks(img, m, ax, render.C_OBST, render.C_FLOOR)
+    assert img.shape[0] < 0.6 * img.shape[1]              # wide lots: panels less tall than wide
+
+    gif = tmp_path / "poly.gif"
+    render.animate(case, _forward_then_reverse(), gif, max_frames=3, dpi=60)
+    fig = saved[-1]
+    (ax,) = fig.axes
+    last = read_rgb(gif, 2)
+    m = Mapping(fig, last.shape)
+    _poly_checks(last, m, ax, render.C_OBST, render.C_FLOOR, tol=10)   # GIF palette
+
+
+def _tpcap_csv(path, x0=-16.0, y0=-13.0):
+    """A TPCAP CSV in the frame shifted by ``(x0, y0)``: start (x0 + 2, y0 + 5, 0), goal
+    (x0 + 8, y0 + 1, 0), a rectangle ahead of the goal and a U (non-convex). The planning area
+    runs from (x0 - 6, y0 - 7) to (x0 + 16, y0 + 13): in the case's frame (that corner at 0, 0)
+    the start is at (8, 12), the goal at (14, 8), the U as :data:`TPCAP_U` and the rectangle
+    :data:`TPCAP_RECT`."""
+    ox, oy = x0 - 6.0, y0 - 7.0
+    polygons = [TPCAP_RECT, TPCAP_U[::-1]]                    # either orientation
+    values = [x0 + 2.0, y0 + 5.0, 0.0, x0 + 8.0, y0 + 1.0, 0.0, len(polygons)] + [len(p) for p in polygons]
+    for p in polygons:
+        for x, y in p:
+            values += [x + ox, y + oy]
+    path.write_text(",".join(repr(float(v)) for v in values) + "\n")
+    return path
+
+
+TPCAP_RECT = [(18.5, 6.5), (21.0, 6.5), (21.0, 9.5), (18.5, 9.5)]
+TPCAP_U = [(2.0, 1.0), (9.0, 1.0), (9.0, 6.0), (7.5, 6.0), (7.5, 2.5), (3.5, 2.5), (3.5, 6.0), (2.0, 6.0)]
+
+
+def _tpcap_case(tmp_path, **kw):
+    (case,) = jaxpark.load_cases(_tpcap_csv(tmp_path / "Synth.csv", **kw))
+    assert case.scenario == "tpcap" and tuple(np.asarray(case.lot)) == pytest.approx((22.0, 20.0))
+    return case
+
+
+def test_tpcap_case_style(tmp_path):
+    """A TPCAP case in the competition's look: white planning area with a black border on a grey
+    surround, dark obstacles (the U's notch bare), the start and goal footprints outlined in
+    their colours, and ticks in the CSV's frame."""
+    case = _tpcap_case(tmp_path)
+    img, m, ax = _draw(tmp_path, case, dpi=100, inches=6.0)
+    assert ax.get_title() == "Synth (tpcap)"
+    # the area's border along its four sides (and not inside or outside it)
+    s = np.linspace(1.0, 21.0, 30)
+    t = np.linspace(1.0, 19.0, 30)
+    for xs, ys in ((s, np.zeros(30)), (s, np.full(30, 20.0)), (np.zeros(30), t), (np.full(30, 22.0), t)):
+        r, c = m.px(ax, xs, ys)
+        hit = found_at(img, r, c, render.C_TP_AREA, 40)
+        assert hit.mean() > 0.9, hit.mean()
+    r, c = m.px(ax, [11.0, 11.0, 11.0, -0.6, 22.6], [19.5, 20.6, 0.4, 10.0, 10.0])
+    assert near(img[r[0], c[0]], render.C_TP_FLOOR, 2) and near(img[r[2], c[2]], render.C_TP_FLOOR, 2)
+    assert np.all(near(img[r[[1, 3, 4]], c[[1, 3, 4]]], render.C_TP_OUTSIDE, 2))
+    # obstacles: filled dark, the U's notch bare
+    inside = [(19.75, 8.0), (20.5, 7.0), (2.75, 4.0), (8.25, 4.0), (5.5, 1.75)]
+    r, c = m.px(ax, *np.asarray(inside).T)
+    assert np.all(near(img[r, c], render.C_TP_OBST, 3)), img[r, c]
+    r, c = m.px(ax, [5.5, 4.5, 6.5], [4.5, 3.0, 5.8])
+    assert np.all(near(img[r, c], render.C_TP_FLOOR, 3)), img[r, c]
+    # the start and goal footprints outlined (the TPCAP car: 4.689 m x 1.942 m)
+    for pose, colour in (((8.0, 12.0, 0.0), render.C_TP_START), ((14.0, 8.0, 0.0), render.C_TP_GOAL)):
+        foot = render._footprints(case, *pose)[0]
+        assert foot[3] == pytest.approx(4.689) and foot[4] == pytest.approx(1.942)
+        pts = _edge_points(foot)
+        pts = pts[np.abs(pts[:, 1] - pose[1]) > 0.3]          # off the heading arrow
+        r, c = m.px(ax, pts[:, 0], pts[:, 1])
+        assert found_at(img, r, c, colour, 12).mean() > 0.95, colour
+    # ticks in the file's frame: the area's corner is at (-22, -20) there
+    ox, oy = case.origin
+    assert (ox, oy) == pytest.approx((-22.0, -20.0))
+    labels = [float(t.get_text().replace("−", "-")) for t in ax.get_xticklabels()]
+    np.testing.assert_allclose(np.asarray(ax.get_xticks()) + ox, labels)
+    assert labels == [-20.0, -15.0, -10.0, -5.0, 0.0]
+    assert ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "y (m)"
+
+
+def test_tpcap_far_origin_labels_offsets(tmp_path):
+    """Near 1e9 m the ticks are offsets from the origin, and the axis labels say so."""
+    case = _tpcap_case(tmp_path, x0=4484378811.0, y0=-354286007.0)
+    assert case.origin == pytest.approx((4484378805.0, -354286014.0), abs=1e-6)
+    fig, ax = plt.subplots()
+    render.draw_case(ax, case)
+    assert "x₀ = 4484378805.000 m" in ax.get_xlabel() and "y₀ = -354286014.000 m" in ax.get_ylabel()
+    labels = [float(t.get_text().replace("−", "-")) for t in ax.get_xticklabels()]
+    np.testing.assert_allclose(ax.get_xticks(), labels)
+    assert labels[0] == 0.0 and labels[-1] == 20.0
+    plt.close(fig)
+
+
+def _tpcap_traj(case, n_forward=40):
+    """Forward along y = 12 from the start at 1 m/s, then 1 s in reverse (not at the goal)."""
+    xs = np.r_[8.0 + 0.1 * np.arange(n_forward + 1), 8.0 + 0.1 * n_forward - 0.1 * np.arange(1, 11)]
+    v = np.r_[np.ones(n_forward), 0.0, -np.ones(10)]
+    return _straight(8.0, 12.0, xs, v)
+
+
+def test_tpcap_trajectory_title_and_footprints(tmp_path):
+    """With a trajectory: footprints along it every 0.5 s, the rear-axle path, and a title with
+    the TPCAP verdict ("failed" here: it does not reach the goal), length and gear changes."""
+    case = _tpcap_case(tmp_path)
+    tr = _tpcap_traj(case)
+    img, m, ax = _draw(tmp_path, case, tr, dpi=100, inches=6.0)
+    title = ax.get_title().splitlines()
+    assert title[0] == "Synth · hand"
+    assert title[1].startswith("failed") and "5.0 m" in title[1] and "1 gear change" in title[1]
+    assert to_rgb(ax.title.get_color()) == to_rgb(render.C_FAIL)
+    # the path on y = 12 (forward blue from 8.3 to 11.7 m, the reverse drawn over it from 11)
+    r, c = m.px(ax, np.linspace(8.3, 10.7, 10), 12.0)
+    assert np.all(near(img[r, c], render.C_FORWARD, 3)), img[r, c]
+    # a footprint every 0.5 s: the rear edge of the one at t = 0.5 s (rear axle 8.5 m) is an
+    # outline across the path, away from the start's
+    rear = 8.5 - 0.929
+    r, c = m.px(ax, np.full(6, rear), np.linspace(11.2, 12.8, 6)[[0, 1, 4, 5]].tolist() + [11.3, 12.7])
+    faint = over(render.C_FORWARD, 0.55, render.C_TP_FLOOR)            # drawn with alpha 0.55
+    assert np.all(found_at(img, r, c, faint, 8, r=1))
+    r, c = m.px(ax, np.full(6, rear - 0.25), np.linspace(11.2, 12.8, 6)[[0, 1, 4, 5]].tolist() + [11.3, 12.7])
+    assert np.all(near(img[r, c], render.C_TP_FLOOR, 2))                # none between (0.25 s)
+
+    # A path that ends at the goal, stopped: "success ✓" in green. (Straight to the goal's line:
+    # a trajectory that starts at the start is not needed for the title, only for drivability.)
+    goal_case = case.replace(start=np.asarray([10.0, 8.0, 0.0], np.float32))
+    xs = 10.0 + 0.1 * np.arange(41)
+    ok = _straight(10.0, 8.0, xs, np.r_[np.ones(40), 0.0])
+    fig, ax = plt.subplots()
+    render.draw_case(ax, goal_case, ok)
+    assert ax.get_title().splitlines()[1].startswith("success ✓") and "0 gear changes" in ax.get_title()
+    assert to_rgb(ax.title.get_color()) == to_rgb(render.C_OK)
+    plt.close(fig)
+
+
+def test_cli_tpcap_csv(tmp_path, saved, capsys):
+    """``--cases CASE.csv`` draws the TPCAP case (its border, its obstacles); with
+    ``--method hybrid_astar`` it plans and draws the trajectory, titled with the verdict."""
+    csv = _tpcap_csv(tmp_path / "Synth.csv")
+    img, fig, m = _render_png(["--cases", str(csv)], tmp_path / "synth.png", saved)
+    (ax,) = _panels(fig)
+    assert ax.get_title() == "Synth (tpcap)"
+    r, c = m.px(ax, np.linspace(1.0, 21.0, 30), np.zeros(30))
+    assert found_at(img, r, c, render.C_TP_AREA, 40).mean() > 0.9
+    r, c = m.px(ax, [19.75, 5.5], [8.0, 1.75])
+    assert np.all(near(img[r, c], render.C_TP_OBST, 3))
+    saved.clear()
+
+    out = tmp_path / "planned.png"
+    assert render.main(["--cases", str(csv), "--method", "hybrid_astar", "--out", str(out)]) == 0
+    _assert_png(out)
+    (fig,) = saved
+    (ax,) = _panels(fig)
+    title = ax.get_title().splitlines()
+    assert title[0] == "Synth · hybrid_astar"
+    assert title[1].startswith(("success ✓", "failed")) and "plan " in title[1] and "gear change" in title[1]
+    line = next(l for l in capsys.readouterr().out.splitlines() if l.strip().startswith("Synth"))
+    assert "tpcap_success=" in line
+
+
+def test_cli_tpcap_planner_failure_is_drawn(tmp_path, saved, capsys, monkeypatch):
+    """A planner that fails (a partial path) or raises: the picture is still written, "failed"
+    in the title, exit status 0; a raise is reported on stderr."""
+    from jaxpark.planners import dispatch
+
+    csv = _tpcap_csv(tmp_path / "Synth.csv")
+    (case,) = jaxpark.load_cases(csv)
+    partial = dataclasses.replace(_tpcap_traj(case), method="hybrid_astar", success=False,
+                                  info={"failure": "open list exhausted"})
+
+    def planner(run):
+        return lambda method, **kw: dispatch.Planner(method=method, config={}, run=run)
+
+    monkeypatch.setattr(dispatch, "make_planner", planner(lambda p, cs: iter([partial])))
+    out = tmp_path / "failed.png"
+    assert render.main(["--cases", str(csv), "--method", "hybrid_astar", "--out", str(out)]) == 0
+    _assert_png(out)
+    (ax,) = _panels(saved[-1])
+    assert ax.get_title().splitlines()[1].startswith("failed")
+    assert "open list exhausted" in capsys.readouterr().out
+    img = read_rgb(out)
+    m = Mapping(saved[-1], img.shape)
+    r, c = m.px(ax, np.linspace(8.3, 10.7, 10), 12.0)            # the partial path is drawn
+    assert np.all(found_at(img, r, c, render.C_FORWARD, 6))
+
+    def boom(p, cs):
+        raise RuntimeError("polygons not supported")
+        yield
+
+    monkeypatch.setattr(dispatch, "make_planner", planner(boom))
+    out = tmp_path / "raised.png"
+    assert render.main(["--cases", str(csv), "--method", "hybrid_astar", "--out", str(out)]) == 0
+    _assert_png(out)
+    (ax,) = _panels(saved[-1])
+    assert ax.get_title().splitlines()[1].startswith("failed")
+    err = capsys.readouterr().err
+    assert "failed on case 'Synth': RuntimeError: polygons not supported" in err
+
+
+def test_cli_tpcap_trajectory_in_either_frame(tmp_path, saved):
+    """``--trajectory`` of a TPCAP case may be in the case's frame or in the CSV's (shifted by
+    ``case.origin``, as ``Trajectory.shifted`` writes it): either is drawn at the same place."""
+    csv = _tpcap_csv(tmp_path / "Synth.csv")
+    (case,) = jaxpark.load_cases(csv)
+    tr = _tpcap_traj(case)
+    for name, saved_tr in (("case", tr), ("file", tr.shifted(case.origin))):
+        path = tmp_path / f"{name}.csv"
+        saved_tr.save_csv(path)
+        saved.clear()
+        img, fig, m = _render_png(["--cases", str(csv), "--trajectory", str(path)], tmp_path / f"{name}.png", saved)
+        (ax,) = _panels(fig)
+        r, c = m.px(ax, np.linspace(8.3, 10.7, 10), 12.0)
+        assert np.all(found_at(img, r, c, render.C_FORWARD, 6)), name
+
+
+def test_help_mentions_tpcap(capsys):
+    with pytest.raises(SystemExit):
+        render.main(["--help"])
+    assert "TPCAP" in capsys.readouterr().out
 
 
 # ---------------------------------------------------------------------------------------------
