@@ -24,7 +24,9 @@ heuristic_weight: 1.5     # f = g + weight * h; 1 = classical A*, larger = greed
 # --- Heuristic h = max(obstacle-free Reeds-Shepp length, 2-D grid Dijkstra through the obstacles).
 grid_resolution: 0.5      # m, cell size of the 2-D Dijkstra for the footprint centre
 rs_table_resolution: 0.25 # m, x/y step of the Reeds-Shepp length table (built once per process)
-rs_table_extent: 10.0     # m, the table covers |x|, |y| <= extent around the target; Euclid beyond
+rs_table_extent: 10.0     # m, the table covers |x|, |y| <= extent around the target
+rs_far_resolution: 1.0    # m, x/y step of a coarser table beyond it, as far as the lot's diagonal
+                          #    (so far off the heading still counts); 0 = Euclid beyond rs_table_extent
 
 # --- Collisions: exact oriented-box separating-axis tests (same math as jaxpark.geometry).
 margin: 0.05              # m, footprint inflation on every side
@@ -42,6 +44,14 @@ direction: both           # forward (start -> goal), backward (goal -> start: un
                           #    (two trees, interleaved, joined by shots)
 refine_levels: 2          # a tree whose open list runs dry (cells too coarse for a tight spot)
                           #    restarts on a grid twice as fine, at most this many times
+
+# --- Tight spots (a car in a narrow slot): a node from which no primitive runs its whole length
+#     with `margin` is expanded again with `tight_margin` (poses checked finely enough for that
+#     margin to cover the sweep); there cut primitives down to `tight_min_step_length` are kept
+#     and the children are told apart on a grid `tight_refine` times finer in x, y and yaw.
+tight_margin: 0.02        # m, footprint inflation in tight spots (<= margin; 0 = no tight mode)
+tight_min_step_length: 0.05  # m, shortest cut primitive kept in a tight spot
+tight_refine: 20          # finer cells for the children of tight nodes (0.025 m, 0.25 degree)
 
 # --- Limits of one search.
 time_limit_s: 1.0         # s, budget of one search; the best partial path is returned when it runs out;

@@ -54,6 +54,8 @@ class HybridAStarConfig:
     grid_resolution: float = 0.5        # m, cell of the 2-D Dijkstra
     rs_table_resolution: float = 0.25   # m, x/y cell of the Reeds-Shepp lookup table
     rs_table_extent: float = 10.0       # m, table covers |x|, |y| <= extent in the goal frame
+    rs_far_resolution: float = 1.0      # m, x/y cell of a coarser table beyond that, across the
+                                        # whole lot (0: Euclidean distance beyond rs_table_extent)
     # Collisions.
     margin: float = 0.05                # m, footprint inflation on every side
     collision_step: float = 0.05        # m, max arc length between checked poses
@@ -66,6 +68,13 @@ class HybridAStarConfig:
     direction: str = "both"             # "forward" (start -> goal), "backward" (goal -> start) or "both"
     refine_levels: int = 2              # a tree whose open list runs dry restarts on a grid twice as
                                         # fine (cells / 2, yaw bins * 2), at most this many times
+    # Tight spots: a node from which no primitive runs its whole length with ``margin`` (a car in a
+    # narrow slot) is expanded again with ``tight_margin`` (sampled finely enough that this margin
+    # covers the sweep), keeps cut primitives down to ``tight_min_step_length``, and its children
+    # are told apart on a grid ``tight_refine`` times finer in x, y and yaw.
+    tight_margin: float = 0.02          # m; 0: no tight mode
+    tight_min_step_length: float = 0.05  # m
+    tight_refine: int = 20              # cells / 20 (0.025 m), yaw bins * 20 (0.25 degree) by default
     # Limits.
     time_limit_s: float = 1.0           # s, budget of one search, on the clock below; 0: no clock
                                         # limit (only max_expansions stops the search)
@@ -108,6 +117,10 @@ def as_config(config: HybridAStarConfig | dict | None) -> HybridAStarConfig:
         raise ValueError(f"direction must be 'forward', 'backward' or 'both', got {cfg.direction!r}")
     if cfg.time_limit_clock not in CLOCKS:
         raise ValueError(f"time_limit_clock must be 'cpu' or 'wall', got {cfg.time_limit_clock!r}")
+    if not 0.0 <= cfg.tight_margin <= cfg.margin:
+        raise ValueError(f"tight_margin must be in [0, margin = {cfg.margin}], got {cfg.tight_margin}")
+    if cfg.tight_refine < 1:
+        raise ValueError(f"tight_refine must be >= 1, got {cfg.tight_refine}")
     if not cfg.time_limit_s >= 0.0:
         raise ValueError(f"time_limit_s must be >= 0 (0: no clock limit), got {cfg.time_limit_s}")
     return cfg

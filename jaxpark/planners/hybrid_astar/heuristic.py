@@ -2,10 +2,14 @@
 
 - The Reeds-Shepp length to the target comes from a per-radius lookup table in the target's
   frame (:func:`rs_table`), built once per process and cached; its build time is reported as
-  ``setup_s``. Beyond the table's extent the Euclidean distance stands in.
-- The 2-D Dijkstra distance (:func:`dijkstra`) runs from the target through the obstacles, for
-  the footprint centre, with the obstacles inflated by half the car's width (less half a cell
-  diagonal, so that the grid never blocks a centre path that is really free).
+  ``setup_s``. Beyond the table's extent a coarser table (``rs_far_resolution``) that reaches
+  across the whole lot (:func:`far_extent`) stands in, so that far from the target the heading
+  still counts (a car facing away from a goal 40 m off must turn round); beyond both (or with
+  ``rs_far_resolution = 0``) the Euclidean distance.
+- The 2-D Dijkstra distance (:func:`dijkstra`) runs from the target through the obstacles (boxes
+  and polygons), for the footprint centre, with the obstacles inflated by half the car's width
+  (less half a cell diagonal, so that the grid never blocks a centre path that is really free),
+  on a grid that covers the case's lot, whatever its size.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from .arcs import TWO_PI, wrap
 from .config import HybridAStarConfig
 from .problem import Problem
 
-__all__ = ["rs_table", "Heuristic", "point_box_distance", "dijkstra"]
+__all__ = ["rs_table", "far_extent", "rs_tables", "Heuristic", "point_box_distance", "point_edge_distance", "dijkstra"]
 
 _RS_TABLES: dict[tuple, tuple[np.ndarray, float]] = {}
 
@@ -30,10 +34,15 @@ def rs_table(radius: float, res: float, extent: float, yaw_bins: int):
     """Reeds-Shepp lengths from poses ``(x, y, yaw)`` (goal frame) to the origin, on the grid
     ``x, y in [0, extent]`` (step ``res``) x ``yaw_bins`` headings; the other quadrants follow by
     the reflect (y -> -y, yaw -> -yaw) and time-flip (x -> -x, yaw -> -yaw) symmetries.
-    Cached per process; returns ``(table, build seconds)`` (0 when cached)."""
+    Cached per process (a cached table of a larger extent serves a smaller one); returns
+    ``(table, build seconds)`` (0 when cached)."""
     key = (round(radius, 9), res, extent, yaw_bins)
     if key in _RS_TABLES:
         return _RS_TABLES[key][0], 0.0
+    n = int(round(extent / res)) + 1
+    for (r, res_, ext, bins), (table, _) in _RS_TABLES.items():
+        if (r, res_, bins) == (key[0], key[1], key[3]) and ext >= extent:
+            return table[:n, :n], 0.0   # a larger table holds this one
     start = time.perf_counter()
     n = int(round(extent / res)) + 1
     g = np.arange(n) * res
@@ -47,15 +56,33 @@ def rs_table(radius: float, res: float, extent: float, yaw_bins: int):
     return table, elapsed
 
 
+def far_extent(lot) -> float:
+    """m: the extent of the far table for a lot ``(W, H)``: its diagonal, rounded up to 10 m
+    (so that lots of similar size share one cached table)."""
+    return 10.0 * math.ceil(math.hypot(*lot) / 10.0 - 1e-9)
+
+
+def rs_tables(prob: Problem, cfg: HybridAStarConfig):
+    """``(near table, far table or None, build seconds)`` for ``prob`` (both cached)."""
+    table, near_s = rs_table(prob.radius, cfg.rs_table_resolution, cfg.rs_table_extent, cfg.yaw_bins)
+    far, far_s = None, 0.0
+    extent = far_extent(prob.lot)
+    if cfg.rs_far_resolution > 0 and extent > cfg.rs_table_extent:
+        far, far_s = rs_table(prob.radius, cfg.rs_far_resolution, extent, cfg.yaw_bins)
+    return table, far, near_s + far_s
+
+
 class Heuristic:
     """max(Reeds-Shepp table, 2-D Dijkstra) to ``target``, vectorised over poses.
 
     ``dist``: the 2-D distance field to ``target`` if already computed (:func:`dijkstra`)."""
 
     def __init__(self, prob: Problem, cfg: HybridAStarConfig, target, dist=None):
-        self.table, self.setup_s = rs_table(prob.radius, cfg.rs_table_resolution, cfg.rs_table_extent, cfg.yaw_bins)
+        self.table, self.far, self.setup_s = rs_tables(prob, cfg)
         self.res = cfg.rs_table_resolution
         self.n = self.table.shape[0]
+        self.far_res = cfg.rs_far_resolution
+        self.far_n = 0 if self.far is None else self.far.shape[0]
         self.extent = cfg.rs_table_extent
         self.yaw_bins = cfg.yaw_bins
         self.gx, self.gy, self.gyaw = target
@@ -82,7 +109,14 @@ class Heuristic:
         iw = np.rint((wrap(lw) + math.pi) * (self.yaw_bins / TWO_PI)).astype(np.intp) % self.yaw_bins
         inside = (ix < self.n) & (iy < self.n)
         val = self.table[np.minimum(ix, self.n - 1), np.minimum(iy, self.n - 1), iw]
-        return np.where(inside, val, np.hypot(lx, ly))
+        if self.far is None or inside.all():
+            return np.where(inside, val, np.hypot(lx, ly))
+        n = self.far_n
+        fx = np.rint(ax / self.far_res).astype(np.intp)
+        fy = np.rint(ay / self.far_res).astype(np.intp)
+        far = np.where((fx < n) & (fy < n), self.far[np.minimum(fx, n - 1), np.minimum(fy, n - 1), iw],
+                       np.hypot(lx, ly))
+        return np.where(inside, val, far)
 
     def rs_between(self, pose, poses):
         """Reeds-Shepp lengths (table) between ``pose`` and each of ``poses [N, 3]``."""
@@ -115,6 +149,22 @@ def point_box_distance(px, py, boxes):
     return np.hypot(np.maximum(u, 0.0), np.maximum(w, 0.0))
 
 
+def point_edge_distance(px, py, ax, ay, bx, by, chunk: int = 1 << 20):
+    """Distance ``[P]`` from points to the nearest of the segments ``a -> b`` (``[E]``), in chunks
+    of about ``chunk`` point-segment pairs."""
+    out = np.full(len(px), np.inf)
+    if not len(ax):
+        return out
+    ex, ey = bx - ax, by - ay
+    inv = 1.0 / np.maximum(ex * ex + ey * ey, 1e-300)
+    step = max(1, chunk // len(ax))
+    for lo in range(0, len(px), step):
+        qx, qy = px[lo:lo + step, None] - ax, py[lo:lo + step, None] - ay
+        t = np.clip((qx * ex + qy * ey) * inv, 0.0, 1.0)
+        out[lo:lo + step] = np.hypot(qx - t * ex, qy - t * ey).min(axis=1)
+    return out
+
+
 def dijkstra(prob: Problem, res: float, targets):
     """Grid distances (m) ``[len(targets), nx, ny]`` from each target's footprint centre, for the
     footprint centre, through the obstacles and walls inflated by ``width / 2 - res / sqrt(2)``
@@ -130,6 +180,9 @@ def dijkstra(prob: Problem, res: float, targets):
     free = np.minimum(np.minimum(px, W - px), np.minimum(py, H - py)) >= clearance
     if len(prob.boxes):
         free &= point_box_distance(px, py, prob.boxes).min(axis=1) >= clearance
+    if len(prob.eax):
+        free &= point_edge_distance(px, py, prob.eax, prob.eay, prob.ebx, prob.eby) >= clearance
+        free &= ~prob.centres_inside(px, py, np.ones(len(prob.pcx), bool))  # every polygon
     free = np.broadcast_to(free.reshape(nx, ny), (len(targets), nx, ny)).copy()
     # Jacobi relaxation over 8 neighbours on a padded array until nothing changes.
     dist = np.full((len(targets), nx + 2, ny + 2), np.inf)

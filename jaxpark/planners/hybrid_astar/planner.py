@@ -7,7 +7,7 @@ import time
 from jaxpark.trajectory import Trajectory
 
 from .config import HybridAStarConfig, as_config
-from .heuristic import rs_table
+from .heuristic import rs_tables
 from .primitives import Primitives
 from .problem import Problem
 from .profile import timed_trajectory
@@ -25,7 +25,7 @@ def plan(case, config: HybridAStarConfig | dict | None = None) -> Trajectory:
     one without a clock, whose plans are the same on every machine).
 
     ``time_s`` is the planning wall time (setup of the 2-D heuristic, search, shot and timing;
-    the once-per-process Reeds-Shepp table is reported separately as ``info["setup_s"]``).
+    the once-per-process Reeds-Shepp tables are reported separately as ``info["setup_s"]``).
     ``success`` says the search reached the goal pose with a collision-free path; it never raises
     for an unsolved case: the best partial path (the expanded node closest to the goal by the
     heuristic) is returned with ``success=False`` and ``info["failure"]`` set.
@@ -33,7 +33,7 @@ def plan(case, config: HybridAStarConfig | dict | None = None) -> Trajectory:
     cfg = as_config(config)
     prob = Problem(case, cfg)
     table_before = time.perf_counter()
-    rs_table(prob.radius, cfg.rs_table_resolution, cfg.rs_table_extent, cfg.yaw_bins)
+    rs_tables(prob, cfg)
     setup_s = time.perf_counter() - table_before
     t_start = time.perf_counter()
     cpu_start = time.process_time()
@@ -51,6 +51,8 @@ def plan(case, config: HybridAStarConfig | dict | None = None) -> Trajectory:
         "path_length_m": path.length, "gear_shifts": path.gear_shifts(),
         "max_curvature": max_k, "curvature_limit": prob.curvature_limit, "setup_s": setup_s,
         "goal": list(prob.goal), "margin": cfg.margin, "sweep_covered": prob.sweep_covered(cfg),
+        "tight_expansions": result.tight_expansions, "tight_margin": cfg.tight_margin,
+        "polygons": len(prob.polygons),
         "moving_obstacles": (f"{prob.n_moving} moving obstacle(s) seen as static boxes at their t = 0 place "
                              "(static planner)") if prob.n_moving else "none",
     }

@@ -38,7 +38,7 @@ from .heuristic import Heuristic, dijkstra
 from .primitives import Primitives
 from .problem import Problem
 
-__all__ = ["SearchBudget", "SearchResult", "SearchTree", "direct_shot", "run_searches"]
+__all__ = ["SearchBudget", "SearchResult", "SearchTree", "TightMode", "direct_shot", "run_searches"]
 
 
 class SearchBudget:
@@ -72,6 +72,29 @@ class SearchResult:
     shots: int
     nodes: int
     solved_by: str
+    tight_expansions: int = 0
+
+
+@dataclasses.dataclass
+class TightMode:
+    """How tight nodes are expanded (see :class:`SearchTree`): the problem with the footprint
+    inflated by ``tight_margin``, primitives sampled so that this margin covers the sweep, the
+    fewest samples a cut primitive keeps, and how much finer the children's cells are."""
+
+    prob: Problem
+    prims: Primitives
+    min_samples: int
+    refine: int
+
+    @classmethod
+    def build(cls, prob: Problem, cfg: HybridAStarConfig) -> "TightMode | None":
+        if cfg.tight_margin <= 0.0:
+            return None
+        tcfg = dataclasses.replace(cfg, margin=cfg.tight_margin,
+                                   collision_step=min(cfg.collision_step, prob.covering_step(cfg.tight_margin)))
+        tprob = Problem(prob.case, tcfg)
+        prims = Primitives(tprob, tcfg)
+        return cls(tprob, prims, max(1, math.ceil(cfg.tight_min_step_length / prims.step - 1e-9)), cfg.tight_refine)
 
 
 class SearchTree:
@@ -82,11 +105,18 @@ class SearchTree:
     When ``other`` (the tree growing the other way) is set, shots aim at its nodes too: a shot
     from node ``a`` to node ``b`` of the other tree joins the two trees into a whole path; the
     other tree's root is the target itself, so a plain shot to the target is one such join.
+
+    A node from which no primitive runs its whole length (a car in a narrow slot) is *tight*:
+    with ``tight`` set it is expanded again with the smaller margin of ``tight``, cut
+    primitives down to its shorter minimum are kept, and its children are told apart on cells
+    ``tight.refine`` times finer (kept in a dict), so the small back-and-forth moves that get a
+    car out of (or into) a slot are not merged away by the coarse grid.
     """
 
     def __init__(self, prob: Problem, cfg: HybridAStarConfig, prims: Primitives, root, target, backward: bool,
-                 level: int = 0, heur: Heuristic | None = None, dist=None):
+                 level: int = 0, heur: Heuristic | None = None, dist=None, tight: TightMode | None = None):
         self.prob, self.cfg, self.prims = prob, cfg, prims
+        self.tight = tight
         self.root, self.target, self.backward = tuple(root), tuple(target), backward
         self.other: SearchTree | None = None
         self.heur = heur if heur is not None else Heuristic(prob, cfg, target, dist)
@@ -96,8 +126,14 @@ class SearchTree:
         self.res, self.nyaw = cfg.xy_resolution / 2 ** level, cfg.yaw_bins * 2 ** level
         self.nx, self.ny = int(math.ceil(W / self.res)) + 1, int(math.ceil(H / self.res)) + 1
         n_cells = self.nx * self.ny * self.nyaw
+        self.n_cells = n_cells
         self.closed = np.zeros(n_cells, bool)
         self.best_g = np.full(n_cells, np.inf)
+        # Fine cells (children of tight nodes): ids from n_cells on, kept in a set and a dict.
+        self.fine_closed: set[int] = set()
+        self.fine_best: dict[int, float] = {}
+        self.tight_expansions = 0
+        self.last_tight = False                  # whether the last expansion was a tight one
         dirs = -prims.dirs if backward else prims.dirs
         rev = np.where(dirs < 0, cfg.reverse_cost, 1.0)
         self.cost_per_m = rev + cfg.steer_cost * prims.steer_frac
@@ -113,6 +149,7 @@ class SearchTree:
         self.parent = np.empty(cap, np.intp)
         self.prim = np.empty(cap, np.intp)
         self.cell = np.empty(cap, np.intp)
+        self.tight_node = np.zeros(cap, bool)    # expanded and found tight
         self.n = 0
         x, y, w = (np.array([v], float) for v in self.root)
         h, hr = self.heur(x, y, w)
@@ -132,7 +169,7 @@ class SearchTree:
     def refined(self) -> "SearchTree":
         """A fresh tree from the same root on a grid twice as fine (the heuristic is reused)."""
         tree = SearchTree(self.prob, self.cfg, self.prims, self.root, self.target, self.backward,
-                          self.level + 1, self.heur)
+                          self.level + 1, self.heur, tight=self.tight)
         tree.other = self.other
         if self.other is not None:
             self.other.other = tree
@@ -142,9 +179,9 @@ class SearchTree:
     def _add(self, pose, g, h, hr, d, parent, prim, cell) -> int:
         k = self.n
         if k == len(self.g):
-            for name in ("pose", "g", "h", "hrs", "d", "parent", "prim", "cell"):
+            for name in ("pose", "g", "h", "hrs", "d", "parent", "prim", "cell", "tight_node"):
                 old = getattr(self, name)
-                new = np.empty((2 * len(old),) + old.shape[1:], old.dtype)
+                new = np.zeros((2 * len(old),) + old.shape[1:], old.dtype)
                 new[:k] = old[:k]
                 setattr(self, name, new)
         self.pose[k] = pose
@@ -160,6 +197,24 @@ class SearchTree:
         iw = ((w + math.pi) * (self.nyaw / TWO_PI)).astype(np.intp) % self.nyaw
         return (ix * self.ny + iy) * self.nyaw + iw
 
+    def fine_cell_of(self, x, y, w):
+        """Ids of the fine cells (``tight.refine`` times finer) of poses, from ``n_cells`` on."""
+        f = self.tight.refine
+        res, ny, nyaw = self.res / f, self.ny * f, self.nyaw * f
+        ix = (x * (1.0 / res)).astype(np.intp)
+        iy = (y * (1.0 / res)).astype(np.intp)
+        iw = ((w + math.pi) * (nyaw / TWO_PI)).astype(np.intp) % nyaw
+        return self.n_cells + (ix * ny + iy) * nyaw + iw
+
+    def is_closed(self, cell: int) -> bool:
+        return bool(self.closed[cell]) if cell < self.n_cells else cell in self.fine_closed
+
+    def close(self, cell: int) -> None:
+        if cell < self.n_cells:
+            self.closed[cell] = True
+        else:
+            self.fine_closed.add(cell)
+
     def chain(self, i) -> ArcPath:
         """The tree's path from its root to node ``i``."""
         ks, ds = [], []
@@ -171,20 +226,26 @@ class SearchTree:
     def _targets(self):
         """Poses, costs-to-target and ids of the nodes a shot may aim at."""
         if self.other is None:
-            return np.array([self.target]), np.zeros(1), None
+            return np.array([self.target]), np.zeros(1), None, np.zeros(1, bool)
         o = self.other
-        return o.pose[:o.n], o.g[:o.n], o
+        return o.pose[:o.n], o.g[:o.n], o, o.tight_node[:o.n]
 
     def try_shot(self, i):
         """Shots from node ``i`` to the most promising target nodes; the joined path or None."""
         prob, cfg = self.prob, self.cfg
         start = tuple(self.pose[i])
-        poses, cost, other = self._targets()
+        poses, cost, other, tight = self._targets()
         if len(poses) > 1:
-            length = self.heur.rs_between(start, poses)
-            score = length + cost
-            order = np.argsort(score)[:cfg.shot_targets]
-            order = order[length[order] <= cfg.shot_distance]
+            # The most promising nodes within shot range (a Reeds-Shepp path is at least as long
+            # as the straight line), not in a tight spot (a shot rarely threads into one): the
+            # shortest whole paths through them.
+            near = np.flatnonzero((np.abs(poses[:, 0] - start[0]) <= cfg.shot_distance)
+                                  & (np.abs(poses[:, 1] - start[1]) <= cfg.shot_distance) & ~tight)
+            length = self.heur.rs_between(start, poses[near])
+            score = length + cost[near]
+            keep = length <= cfg.shot_distance
+            near, score = near[keep], score[keep]
+            order = near[np.argsort(score)[:cfg.shot_targets]]
         else:
             order = np.zeros(1, np.intp)
         shots, meets = [], []
@@ -216,6 +277,19 @@ class SearchTree:
             pieces = [mine, shot, reversed_path(theirs, meet)]
         return ArcPath(self.prob.start, [k_ for p in pieces for k_ in p.kappas], [d for p in pieces for d in p.lengths])
 
+    def _cut(self, prob: Problem, prims: Primitives, x, y, w, cw, sw, center):
+        """Every primitive of ``prims`` from the pose ``(x, y, w)`` checked against ``prob``:
+        the index of its last sample before the first collision (-1: none free) and the samples'
+        poses ``(px, py, pw)``. Each primitive runs up to its first colliding sample; the caller
+        keeps one cut shorter than the whole arc when it is at least the minimum step long
+        (creeping in tight spots)."""
+        px = x + cw * prims.lx - sw * prims.ly
+        py = y + sw * prims.lx + cw * prims.ly
+        pw = w + prims.lw
+        hit = prob.collides(px, py, pw, prims.reach, center)
+        n = hit.shape[1]
+        return np.where(hit.any(axis=1), hit.argmax(axis=1), n) - 1, (px, py, pw)
+
     def step(self) -> bool:
         """One expansion; returns True when the search has ended (solved or exhausted)."""
         if self.done:
@@ -224,59 +298,81 @@ class SearchTree:
         closed, heap = self.closed, self.heap
         while heap:
             _, _, i = heapq.heappop(heap)
-            if not closed[self.cell[i]]:
+            if not self.is_closed(int(self.cell[i])):
                 break
         else:
             self.done, self.reason = True, "open list exhausted: no collision-free path found"
             return True
-        closed[self.cell[i]] = True
+        self.close(int(self.cell[i]))
         self.expansions += 1
         if self.h[i] < self.h[self.best_node]:
             self.best_node = i
-        # Shots, more often the closer the node is to the target.
-        self.since_shot += 1
-        hr = self.hrs[i]
-        if self.other is not None and self.other.n > 1:
-            hr = min(hr, cfg.shot_near * cfg.shot_every)  # the other tree may be near
-        if hr <= cfg.shot_distance and self.since_shot >= min(cfg.shot_every, max(1.0, hr / cfg.shot_near)):
-            self.since_shot = 0
-            self.shots += 1
-            path = self.try_shot(i)
-            if path is not None:
-                self.path, self.done = path, True
-                return True
         # Expand with every primitive at once.
         x, y, w = self.pose[i]
         cw, sw = math.cos(w), math.sin(w)
-        px = x + cw * prims.lx - sw * prims.ly
-        py = y + sw * prims.lx + cw * prims.ly
-        pw = w + prims.lw
         center = (x + prob.center_offset * cw, y + prob.center_offset * sw)
-        hit = prob.collides(px, py, pw, prims.reach, center)
-        n = hit.shape[1]
-        # Each primitive runs up to its first colliding sample; one cut shorter than the whole
-        # arc is kept when it is at least min_step_length long (creeping in tight spots).
-        last = np.where(hit.any(axis=1), hit.argmax(axis=1), n) - 1
-        ok = np.flatnonzero(last >= self.min_samples - 1)
+        T = self.tight
+        # The expansion with the tight margin when tight (no primitive runs its whole length with
+        # `margin`). A child of a tight node (a fine cell) tries the tight margin first: if no
+        # primitive runs its whole length even so, none does with the larger margin either.
+        last = None
+        if T is not None and self.cell[i] >= self.n_cells:
+            last, hit_px = self._cut(T.prob, T.prims, x, y, w, cw, sw, center)
+            self.last_tight = not (last == T.prims.u.size - 1).any()
+        if last is None or not self.last_tight:
+            last_n, px_n = self._cut(prob, prims, x, y, w, cw, sw, center)
+            self.last_tight = T is not None and not (last_n == prims.u.size - 1).any()
+            if self.last_tight and last is None:
+                last, hit_px = self._cut(T.prob, T.prims, x, y, w, cw, sw, center)
+        if self.last_tight:
+            P, min_samples, fine = T.prims, T.min_samples, True
+            px, py, pw = hit_px
+            self.tight_expansions += 1
+            self.tight_node[i] = True
+        else:
+            P, min_samples, fine = prims, self.min_samples, False
+            last = last_n
+            px, py, pw = px_n
+            # Shots (not from tight nodes), more often the closer the node is to the target.
+            self.since_shot += 1
+            hr = self.hrs[i]
+            if self.other is not None and self.other.n > 1:
+                hr = min(hr, cfg.shot_near * cfg.shot_every)  # the other tree may be near
+            if hr <= cfg.shot_distance and self.since_shot >= min(cfg.shot_every, max(1.0, hr / cfg.shot_near)):
+                self.since_shot = 0
+                self.shots += 1
+                path = self.try_shot(i)
+                if path is not None:
+                    self.path, self.done = path, True
+                    return True
+        ok = np.flatnonzero(last >= min_samples - 1)
         if not len(ok):
             return False
         last = last[ok]
         ex, ey, ew = px[ok, last], py[ok, last], wrap(pw[ok, last])
         hv, hrs = self.heur(ex, ey, ew)
-        cells = self.cell_of(ex, ey, ew)
+        cells = self.fine_cell_of(ex, ey, ew) if fine else self.cell_of(ex, ey, ew)
         p_par = self.prim[i]
-        length = prims.u[last]
+        length = P.u[last]
         cost = self.cost_per_m[ok] * length + self.g[i]
         if p_par >= 0:
             cost = cost + cfg.steer_change_cost / self.kmax * np.abs(prims.kappas[ok] - prims.kappas[p_par])
             cost = cost + cfg.gear_switch_cost * (prims.dirs[ok] != prims.dirs[p_par])
         best_g, wgt = self.best_g, cfg.heuristic_weight
+        fine_closed, fine_best = self.fine_closed, self.fine_best
         signed = prims.dirs[ok] * length
         own = self.cell[i]
         for q, (j, cj, hj, gj) in enumerate(zip(ok.tolist(), cells.tolist(), hv.tolist(), cost.tolist())):
-            if cj == own or closed[cj] or not hj < math.inf or gj >= best_g[cj] - 1e-9:
+            if cj == own or not hj < math.inf:
                 continue
-            best_g[cj] = gj
+            if fine:
+                if cj in fine_closed or gj >= fine_best.get(cj, math.inf) - 1e-9:
+                    continue
+                fine_best[cj] = gj
+            else:
+                if closed[cj] or gj >= best_g[cj] - 1e-9:
+                    continue
+                best_g[cj] = gj
             k = self._add((ex[q], ey[q], ew[q]), gj, hj, hrs[q], signed[q], i, j, cj)
             heapq.heappush(heap, (gj + wgt * hj, self.counter, k))
             self.counter += 1
@@ -303,13 +399,15 @@ def run_searches(prob: Problem, cfg: HybridAStarConfig, prims: Primitives, budge
         return SearchResult(shot, True, "", 0, 1, 1, "direct shot")
     kinds = {"forward": [False], "backward": [True], "both": [False, True]}[cfg.direction]
     searches: list[SearchTree] = []
+    tight = TightMode.build(prob, cfg)
     # The 2-D distance fields of all trees, relaxed together.
     # (The forward tree aims at the goal, the backward tree at the start.)
     fields = dijkstra(prob, cfg.grid_resolution, [prob.start if b else prob.goal for b in kinds])[0]
 
     def build(backward: bool) -> SearchTree:
         root, target = (prob.goal, prob.start) if backward else (prob.start, prob.goal)
-        tree = SearchTree(prob, cfg, prims, root, target, backward=backward, dist=fields[kinds.index(backward)])
+        tree = SearchTree(prob, cfg, prims, root, target, backward=backward, dist=fields[kinds.index(backward)],
+                          tight=tight)
         if not backward:
             tree.since_shot = 0  # the direct shot just failed from this very pose
         if searches:
@@ -319,6 +417,10 @@ def run_searches(prob: Problem, cfg: HybridAStarConfig, prims: Primitives, budge
 
     reason = ""
     solved = None
+    turn = 0
+    # The trees take turns, one expansion each, except that a tree in a tight spot keeps its turn
+    # while its expansions are tight: getting a car out of a slot takes many small moves, which
+    # should not cost the other tree's expansions too.
     while solved is None:
         if len(searches) < len(kinds):
             build(kinds[len(searches)])
@@ -328,13 +430,17 @@ def run_searches(prob: Problem, cfg: HybridAStarConfig, prims: Primitives, budge
         reason = budget.spent(sum(s.expansions for s in searches))
         if reason:
             break
-        for q, s in enumerate(searches):
-            if s.step():
-                if s.path is not None:
-                    solved = s
-                    break
-                if s.level < cfg.refine_levels and "exhausted" in s.reason:
-                    searches[q] = s.refined()  # cells too coarse for a tight spot: refine
+        q = turn % len(searches)
+        s = searches[q]
+        if s.step():
+            if s.path is not None:
+                solved = s
+                break
+            if s.level < cfg.refine_levels and "exhausted" in s.reason:
+                searches[q] = s.refined()  # cells too coarse for a tight spot: refine
+        elif s.last_tight:
+            continue
+        turn += 1
     if solved is not None:
         path = solved.path
     else:
@@ -342,4 +448,5 @@ def run_searches(prob: Problem, cfg: HybridAStarConfig, prims: Primitives, budge
         path = fwd[0].chain(fwd[0].best_node) if fwd else ArcPath(prob.start, [], [])
     return SearchResult(path, solved is not None, reason, sum(s.expansions for s in searches),
                         1 + sum(s.shots for s in searches), 1 + sum(s.n for s in searches),
-                        "" if solved is None else ("backward tree" if solved.backward else "forward tree"))
+                        "" if solved is None else ("backward tree" if solved.backward else "forward tree"),
+                        sum(s.tight_expansions for s in searches))
