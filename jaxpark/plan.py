@@ -1,6 +1,7 @@
-"""Plan every case of a case file with one method and save the trajectories.
+"""Plan every case of one or more case files with one method and save the trajectories.
 
     python -m jaxpark.plan --method hybrid_astar --cases cases.json --out out/ha
+    python -m jaxpark.plan --method hybrid_astar --cases tpcap/Case1.csv tpcap/Case2.csv --out out/tpcap
     python -m jaxpark.plan --method hybrid_astar --cases cases.json --out out/ha --set margin=0.1
     python -m jaxpark.plan --method sac --policy policies/sac_perpendicular --cases cases.json --out out/sac
 
@@ -9,6 +10,16 @@ Writes ``OUT/NAME.csv`` (columns ``t,x,y,yaw,v,steer``, DESIGN.md section 6) for
 
     {"method", "compile_s", "cases": {NAME: {"strict", "loose", "collision", "time_s",
                                              "length_m", "gear_shifts", ...}}, ...}
+
+``--cases`` takes several files (after one ``--cases`` or with ``--cases`` again), jaxpark-cases
+JSON or TPCAP CSVs (``jaxpark.tpcap``); case names must stay distinct as file names.
+
+Each trajectory is written in the frame of the file its case came from: a TPCAP case is
+re-centred on loading (its coordinates reach 1e9 m), so its CSV is shifted back by the case's
+``origin`` (``Trajectory.shifted``); the summary's numbers are measured in the case's own frame.
+For a TPCAP case the record adds ``tpcap_success`` (:func:`jaxpark.tpcap.tpcap_success`: stopped
+within 0.10 m and 2 degrees of the goal, drivable, no contact), ``goal_error_m``,
+``goal_error_deg``, ``tpcap_problems`` and ``origin``.
 
 ``strict`` / ``loose`` / ``collision`` are what :func:`jaxpark.check_trajectory` finds on the
 case (not the planner's own opinion, which is ``planner_success``). ``time_s`` is the planning
@@ -45,7 +56,8 @@ def _parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--method", required=True, choices=METHODS, help="planner to run")
     p.add_argument("--policy", metavar="DIR", help="policy directory (required for sac, dqn, ddqn)")
-    p.add_argument("--cases", required=True, metavar="FILE", help="jaxpark-cases/1 JSON file")
+    p.add_argument("--cases", required=True, action="extend", nargs="+", metavar="FILE",
+                   help="case file(s): jaxpark-cases JSON or TPCAP CSV (several: --cases A B or --cases A --cases B)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
     p.add_argument("--config", metavar="YAML", help="Hybrid A* config (hybrid_astar only)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -68,11 +80,20 @@ def safe_name(name: str) -> str:
 
 
 def case_record(case, traj) -> dict:
-    """The summary entry of one planned case: what check_trajectory says, plus planner info."""
+    """The summary entry of one planned case: what check_trajectory says, plus planner info (and
+    the TPCAP verdict for a TPCAP case)."""
     from jaxpark.trajectory import check_trajectory
 
     check = check_trajectory(case, traj)
     info = {k: v for k, v in traj.info.items()}
+    extra = {}
+    if getattr(case, "scenario", "") == "tpcap":
+        from jaxpark.tpcap import tpcap_success
+
+        verdict = tpcap_success(case, traj)
+        extra = {"tpcap_success": bool(verdict["success"]), "goal_error_m": verdict["goal_error_m"],
+                 "goal_error_deg": verdict["goal_error_deg"], "tpcap_problems": list(verdict["problems"]),
+                 "origin": [float(v) for v in case.origin]}
     return {
         "strict": bool(check.strict), "loose": bool(check.loose), "collision": not check.collision_free,
         "ok": bool(check.ok), "drivable": bool(check.drivable), "planner_success": bool(traj.success),
@@ -80,7 +101,7 @@ def case_record(case, traj) -> dict:
         "max_curvature": float(check.max_curvature), "curvature_limit": float(check.curvature_limit),
         "final_position_error_m": float(check.final_position_error),
         "final_yaw_error_rad": float(check.final_yaw_error), "samples": len(traj),
-        "drive_s": float(traj.t[-1]) if len(traj) else 0.0, "problems": list(check.problems), "info": info,
+        "drive_s": float(traj.t[-1]) if len(traj) else 0.0, "problems": list(check.problems), **extra, "info": info,
     }
 
 
@@ -99,15 +120,18 @@ def main(argv=None) -> int:
     from jaxpark.cases import CaseError, load_cases
     from jaxpark.config import ConfigError
 
-    try:
-        cases = load_cases(args.cases)
-    except CaseError as e:
-        return _fail(str(e))
-    except OSError as e:
-        return _fail(f"{args.cases}: {e}")
+    cases = []
+    for path in args.cases:
+        try:
+            cases += load_cases(path)
+        except CaseError as e:
+            return _fail(str(e))
+        except OSError as e:
+            return _fail(f"{path}: {e}")
     names = [safe_name(c.name) for c in cases]
     if len(set(names)) != len(names):
-        return _fail(f"{args.cases}: case names collide once made file names: {names}")
+        where = args.cases[0] if len(args.cases) == 1 else ", ".join(args.cases)
+        return _fail(f"{where}: case names collide once made file names: {names}")
     from jaxpark.fileio import WriteError, write_json
     from jaxpark.planners.dispatch import make_planner
 
@@ -131,8 +155,10 @@ def main(argv=None) -> int:
     for case, fname in tqdm(list(zip(cases, names)), desc=f"{args.method}", unit="case", file=sys.stderr,
                             disable=args.no_progress):
         traj = next(trajectories)
+        origin = tuple(getattr(case, "origin", (0.0, 0.0)))
         try:
-            traj.save_csv(os.path.join(args.out, fname + ".csv"))
+            # In the frame of the case's file (TPCAP cases are re-centred on loading).
+            (traj.shifted(origin) if origin != (0.0, 0.0) else traj).save_csv(os.path.join(args.out, fname + ".csv"))
         except WriteError as e:
             return _fail(str(e))
         records[case.name] = dict(case_record(case, traj), csv=fname + ".csv")
@@ -144,15 +170,22 @@ def main(argv=None) -> int:
         "method": args.method, "compile_s": round(planner.compile_s, 6), "cases": records,
         "n": n, "strict_success": frac("strict"), "loose_success": frac("loose"),
         "collision_rate": frac("collision"), "median_time_s": times[n // 2] if n % 2 else 0.5 * (times[n // 2 - 1] + times[n // 2]),
-        "max_time_s": times[-1], "cases_file": os.path.abspath(args.cases),
+        "max_time_s": times[-1],
+        "cases_file": os.path.abspath(args.cases[0]) if len(args.cases) == 1 else [os.path.abspath(f) for f in args.cases],
         "policy": os.path.abspath(args.policy) if args.policy else None, "config": planner.config,
     }
+    tpcap = [r["tpcap_success"] for r in records.values() if "tpcap_success" in r]
+    if tpcap:
+        summary["tpcap_success"] = sum(tpcap) / len(tpcap)
+        summary["tpcap_n"] = len(tpcap)
     try:
         write_json(os.path.join(args.out, "summary.json"), _jsonable(summary))
     except WriteError as e:
         return _fail(str(e))
     print(f"{args.method}: {n} cases, strict {summary['strict_success']:.0%}, loose {summary['loose_success']:.0%}, "
-          f"collisions {summary['collision_rate']:.0%}, median {summary['median_time_s'] * 1e3:.1f} ms "
+          f"collisions {summary['collision_rate']:.0%}, "
+          + (f"TPCAP solved {sum(tpcap)}/{len(tpcap)}, " if tpcap else "")
+          + f"median {summary['median_time_s'] * 1e3:.1f} ms "
           f"-> {os.path.join(args.out, 'summary.json')}")
     return 0
 
