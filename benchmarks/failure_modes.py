@@ -78,7 +78,8 @@ def hit_classes(case, rows, scenario: str, dt: float) -> list[str]:
             name = "cones"
         classes.append(name)
     if np.any(case.moving_mask):
-        moving = moving_obstacle_track(case, k + 1, dt)[k][:, :5]
+        poses = np.stack([rows["x"][:k + 1], rows["y"][:k + 1], rows["yaw"][:k + 1]], axis=1)
+        moving = moving_obstacle_track(case, k + 1, dt, poses)[k][:, :5]
         if np.any(np.asarray(geometry.boxes_overlap(foot[None], moving)) & np.asarray(case.moving_mask, bool)):
             classes.append("pedestrians")
     lot = np.asarray(case.lot, np.float32)

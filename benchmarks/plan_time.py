@@ -311,7 +311,7 @@ def report(results: dict, scenarios: Sequence[str], markdown: bool) -> str:
 def main(argv: Sequence[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="benchmarks/plan_time.py", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--cases", nargs="+", default=[], metavar="FILE", help="jaxpark-cases/1 files (several allowed)")
+    parser.add_argument("--cases", nargs="+", default=[], metavar="FILE", help="jaxpark-cases JSON files or TPCAP CSVs (several allowed)")
     parser.add_argument("--scenarios", help="comma-separated scenarios (filters --cases; else which to sample)")
     parser.add_argument("--n", type=int, default=20, help="lots sampled per scenario without --cases (default 20)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the sampled lots and of the rollouts' keys")

@@ -78,6 +78,11 @@ class Case:
         """``(N, M, P, V)``: the static box, moving box, polygon and vertex capacities."""
         return self.obstacles.shape[-2], self.moving.shape[-2], self.polygons.shape[-3], self.polygons.shape[-2]
 
+    def static_obstacles(self):
+        """``(obstacles, obstacle_mask, polygons, polygon_mask)``: what pedestrians do not walk
+        through (:func:`jaxpark.pedestrians.move_obstacles`)."""
+        return self.obstacles, self.obstacle_mask, self.polygons, self.polygon_mask
+
     def strip(self) -> "Case":
         """The same arrays without metadata (so jitted functions don't retrace per name)."""
         return self.replace(name="", scenario="", origin=(0.0, 0.0))

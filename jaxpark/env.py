@@ -480,7 +480,8 @@ def advance(params: EnvParams, state: State, action) -> State:
     action, had_nan = sanitize_action(action)
     case, car = state.case, state.case.car
     vehicle = bicycle_step(car, state.vehicle, action, params.dt, params.max_speed, params.max_accel)
-    moving = move_obstacles(state.moving, case.lot, params.dt)
+    moving = move_obstacles(state.moving, case.lot, params.dt, case.static_obstacles(),
+                            car.footprint(vehicle.x, vehicle.y, vehicle.yaw))
     collision = in_collision(car, vehicle, case, moving)
     dist, yaw_error, inside = parking_errors(car, vehicle, case.spot)
     rs = reeds_shepp_to_spot(params, car, vehicle, case.spot)

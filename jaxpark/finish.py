@@ -79,12 +79,15 @@ def _static_clear(case, feet, mask):
 
 def _moving_clear(case, moving, feet, active, dt):
     """``bool[]``: the footprints ``[n, 5]`` at steps ``1..n`` (``active`` ones) meet none of the
-    moving boxes ``f32[M, 7]`` as the pedestrian model moves them."""
-    def step(m, _):
-        m = move_obstacles(m, case.lot, dt)
+    moving boxes ``f32[M, 7]`` as the pedestrian model moves them (yielding to the car on its
+    way)."""
+    static = case.static_obstacles()
+
+    def step(m, foot):
+        m = move_obstacles(m, case.lot, dt, static, foot)
         return m, m[:, :5]
 
-    _, boxes = jax.lax.scan(step, moving, None, length=feet.shape[0])          # [n, M, 5]
+    _, boxes = jax.lax.scan(step, moving, feet)                                 # [n, M, 5]
     boxes = boxes.at[..., 3:5].add(2.0 * PEDESTRIAN_MARGIN)
     hit = jnp.any(geometry.boxes_overlap(feet[:, None, :], boxes) & case.moving_mask, axis=-1)
     return ~jnp.any(hit & active)

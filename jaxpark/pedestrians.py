@@ -1,22 +1,67 @@
 """Moving obstacles (pedestrian-sized boxes): how they move, as one pure function.
 
 A moving obstacle is a row ``f32[7]`` = ``(x, y, yaw, length, width, vx, vy)``: a box by its
-centre (m, rad) and its ground velocity (m/s). The simulator, the trajectory check and the
-pictures all move them with :func:`move_obstacles`, on NumPy or JAX arrays alike, so a
-trajectory is judged against exactly the obstacles it was driven among.
+centre (m, rad) and its walking velocity (m/s). The simulator, the Reeds-Shepp finish's
+prediction, the trajectory check and the pictures all move them with :func:`move_obstacles`, on
+NumPy or JAX arrays alike, so a trajectory is judged against exactly the obstacles it was driven
+among.
+
+The pedestrian model, one ``dt`` at a time (deterministic: no randomness after the lot is drawn):
+
+1. **Walls**: a velocity component flips when the centre would leave the lot (reflection).
+2. **Static obstacles**: a pedestrian whose next box would enter a static box or polygon it does
+   not already overlap turns back (its velocity flips) and stays where it is for this step. (One
+   that starts overlapping an obstacle may walk out of it.)
+3. **Yielding to the car**: a pedestrian heading towards the car (its velocity has a positive
+   component towards the car's footprint centre) whose next box would come within
+   :data:`YIELD_MARGIN` of the car's footprint (the car's pose after this step) stops and waits,
+   keeping its velocity, until the way is clear or the car has moved off. So a pedestrian never
+   walks into the car: every collision with one is the car's doing.
+
+Yaw and size are kept. Before 2026-12-16 pedestrians followed rule 1 only.
 """
 
 from __future__ import annotations
 
 from jaxpark import geometry
 
+#: m: a pedestrian heading for the car does not step closer than this to its footprint.
+YIELD_MARGIN = 0.3
 
-def move_obstacles(moving, lot, dt):
-    """Advances moving boxes ``f32[M, 7]`` by ``dt`` seconds in a lot ``f32[2]`` (width,
-    height, m); a velocity component flips when the centre would leave the lot (reflection off
-    the walls). Yaw and size are kept."""
+
+def move_obstacles(moving, lot, dt, static=None, car=None, yield_margin: float = YIELD_MARGIN):
+    """Advances moving boxes ``f32[M, 7]`` by ``dt`` seconds (see the module docstring).
+
+    Args:
+      moving: ``f32[M, 7]`` rows ``(x, y, yaw, length, width, vx, vy)``.
+      lot: ``f32[2]`` lot width and height (m); the walls are its border.
+      dt: seconds.
+      static: optional ``(boxes f32[N, 5], box_mask bool[N], polygons f32[P, V, 2],
+        polygon_mask bool[P])``, the static obstacles pedestrians do not walk through
+        (:meth:`jaxpark.cases.Case.static_obstacles`); None: walls only.
+      car: optional ``f32[5]`` footprint box of the car after this step, which pedestrians yield
+        to; None: no car.
+    """
     xp = geometry.array_module(moving, lot, dt)
-    vel = moving[:, 5:7]
-    ahead = moving[:, :2] + vel * dt
+    pos, shape, vel = moving[:, :2], moving[:, 2:5], moving[:, 5:7]
+    ahead = pos + vel * dt
     vel = xp.where((ahead < 0.0) | (ahead > lot), -vel, vel)
-    return xp.concatenate([moving[:, :2] + vel * dt, moving[:, 2:5], vel], axis=1)
+    ahead = pos + vel * dt
+    if static is not None:
+        boxes, box_mask, polygons, polygon_mask = static
+        now = moving[:, None, :5]
+        nxt = xp.concatenate([ahead, shape], axis=1)[:, None, :]
+        enters = (geometry.boxes_overlap(nxt, boxes[None]) & ~geometry.boxes_overlap(now, boxes[None])) & box_mask
+        enters = xp.any(enters, axis=1)
+        if polygons.shape[-3]:
+            into = (geometry.box_polygon_overlap(nxt, polygons[None])
+                    & ~geometry.box_polygon_overlap(now, polygons[None])) & polygon_mask
+            enters = enters | xp.any(into, axis=1)
+        vel = xp.where(enters[:, None], -vel, vel)
+        ahead = xp.where(enters[:, None], pos, ahead)
+    if car is not None:
+        grown = xp.concatenate([car[:3], car[3:5] + 2.0 * yield_margin])
+        near = geometry.boxes_overlap(xp.concatenate([ahead, shape], axis=1), grown)
+        towards = xp.sum(vel * (car[:2] - pos), axis=1) > 0.0
+        ahead = xp.where((near & towards)[:, None], pos, ahead)
+    return xp.concatenate([ahead, shape, vel], axis=1)

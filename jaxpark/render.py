@@ -117,13 +117,14 @@ def _footprints(case: Case, x, y, yaw) -> np.ndarray:
                      np.full_like(x, length), np.full_like(x, width)], axis=-1)
 
 
-def moving_track(case: Case, n_samples: int, dt: float) -> np.ndarray:
+def moving_track(case: Case, n_samples: int, dt: float, trajectory: Trajectory | None = None) -> np.ndarray:
     """Real moving boxes ``[n_samples, M_real, 7]`` at ``t = k dt``, moved by the simulator's own
     law (:func:`jaxpark.pedestrians.move_obstacles`, through
     :func:`jaxpark.trajectory.moving_obstacle_track`), so the pictures show where the simulator
-    and the trajectory check put them."""
+    and the trajectory check put them (yielding to the car as it drives ``trajectory``)."""
     mask = np.asarray(case.moving_mask, bool)
-    return moving_obstacle_track(case, max(int(n_samples), 1), dt)[:, mask].astype(np.float64)
+    poses = None if trajectory is None else np.stack([trajectory.x, trajectory.y, trajectory.yaw], axis=1)
+    return moving_obstacle_track(case, max(int(n_samples), 1), dt, poses)[:, mask].astype(np.float64)
 
 
 def _gear_signs(traj: Trajectory) -> np.ndarray:
@@ -384,7 +385,7 @@ def draw_case(ax, case: Case, trajectory: Trajectory | None = None, *, check: Tr
             step, n = trajectory.dt, len(trajectory)
         else:
             step, n = dt, int(round(moving_horizon_s / dt)) + 1
-        track = moving_track(case, n, step)
+        track = moving_track(case, n, step, trajectory)
         for j in range(n_moving):
             ax.plot(track[:, j, 0], track[:, j, 1], linestyle=(0, (1, 2)), color=C_MOVING, lw=1.3, zorder=2.5)
             _draw_box(ax, track[-1, j, :5], fill=False, edgecolor=C_MOVING, linestyle=(0, (1, 1.5)), lw=1.0, zorder=2.5)
@@ -557,7 +558,7 @@ def animate(case: Case, trajectory: Trajectory | None, out_gif: str | os.PathLik
     for coll in ax.collections:
         if isinstance(coll, LineCollection):
             coll.set_alpha(0.35)
-    track = moving_track(case, n, step)
+    track = moving_track(case, n, step, trajectory)
     mov_patches = [_draw_box(ax, track[0, j, :5], facecolor=C_MOVING, edgecolor="#8a5a00", lw=1.0, zorder=8)
                    for j in range(track.shape[1])]
     car_patch = None

@@ -157,12 +157,21 @@ def _signed_steps(traj: Trajectory) -> np.ndarray:
     return dx * np.cos(mid) + dy * np.sin(mid)
 
 
-def moving_obstacle_track(case: Case, n_samples: int, dt: float) -> np.ndarray:
-    """Moving boxes ``f32[n_samples, M, 7]`` at ``t = k dt`` under the simulator's motion law."""
+def moving_obstacle_track(case: Case, n_samples: int, dt: float, car_poses=None) -> np.ndarray:
+    """Moving boxes ``f32[n_samples, M, 7]`` at ``t = k dt`` under the simulator's motion law,
+    yielding to the car at the rear-axle poses ``car_poses`` (``[T, 3]``: the car at sample
+    ``k``, its last pose once they end; no car when None)."""
+    case = jax.device_get(case)
     track = [np.asarray(case.moving, np.float32)]
     lot = np.asarray(case.lot, np.float32)
-    for _ in range(n_samples - 1):
-        track.append(move_obstacles(track[-1], lot, np.float32(dt)))
+    static = tuple(np.asarray(a) for a in case.static_obstacles())
+    poses = None if car_poses is None else np.asarray(car_poses, np.float32).reshape(-1, 3)
+    for k in range(1, n_samples):
+        car = None
+        if poses is not None and len(poses):
+            x, y, yaw = poses[min(k, len(poses) - 1)]
+            car = np.asarray(case.car.footprint(x, y, yaw), np.float32)
+        track.append(move_obstacles(track[-1], lot, np.float32(dt), static, car))
     return np.stack(track)
 
 
@@ -240,7 +249,7 @@ def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed:
         static = static | np.any(geometry.box_polygon_overlap(feet[:, None], polygons[None]), axis=1)
     hits = wall | static
     if bool(np.any(case.moving_mask)) and dt > 0:
-        track = moving_obstacle_track(case, n, dt)
+        track = moving_obstacle_track(case, n, dt, np.stack([traj.x, traj.y, traj.yaw], axis=1))
         k = np.minimum(np.floor(sample_time / dt).astype(int), n - 1)
         w = (sample_time / dt - k)[:, None, None]
         interp = track[k] * (1 - w) + track[np.minimum(k + 1, n - 1)] * w

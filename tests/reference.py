@@ -227,15 +227,30 @@ def occupancy_grid(cx, cy, yaw, boxes, mask, lot, grid_size=16, cell=1.0):
 
 # ----------------------------------------------------------------------------------------------
 # Moving obstacles (DESIGN §5): constant velocity; a component flips sign when the centre would
-# leave the lot; yaw kept.
+# leave the lot; a pedestrian about to enter a static box it is not already in turns back and
+# stays put for the step; one heading for the car that would come within `yield_margin` of its
+# footprint waits; yaw kept. Written pedestrian by pedestrian.
 
-def move_obstacles(moving, lot, dt=0.1):
+def move_obstacles(moving, lot, dt=0.1, static=None, car_box=None, yield_margin=0.3):
     m = np.array(moving, np.float64, copy=True)
-    for axis, size in ((0, lot[0]), (1, lot[1])):
-        ahead = m[:, axis] + m[:, 5 + axis] * dt
-        flip = (ahead < 0) | (ahead > size)
-        m[:, 5 + axis] = np.where(flip, -m[:, 5 + axis], m[:, 5 + axis])
-        m[:, axis] = m[:, axis] + m[:, 5 + axis] * dt
+    static = np.zeros((0, 5)) if static is None else np.asarray(static, np.float64).reshape(-1, 5)
+    for i in range(len(m)):
+        x, y, yaw, length, width, vx, vy = m[i]
+        if not 0.0 <= x + vx * dt <= lot[0]:
+            vx = -vx
+        if not 0.0 <= y + vy * dt <= lot[1]:
+            vy = -vy
+        nx, ny = x + vx * dt, y + vy * dt
+        here = np.array([x, y, yaw, length, width])
+        there = np.array([nx, ny, yaw, length, width])
+        if any(boxes_overlap(there, b) and not boxes_overlap(here, b) for b in static):
+            vx, vy, nx, ny = -vx, -vy, x, y
+        if car_box is not None:
+            grown = np.asarray(car_box, np.float64) + np.array([0, 0, 0, 2 * yield_margin, 2 * yield_margin])
+            heading_for_car = vx * (car_box[0] - x) + vy * (car_box[1] - y) > 0
+            if heading_for_car and boxes_overlap(np.array([nx, ny, yaw, length, width]), grown):
+                nx, ny = x, y
+        m[i] = [nx, ny, yaw, length, width, vx, vy]
     return m
 
 
@@ -316,7 +331,7 @@ def transition(p: RefParams, case: RefCase, veh, moving, steps, action):
     car = case.car
     d0, e0, _, _ = parking_errors(car, veh[0], veh[1], veh[2], case.spot)
     x, y, yaw, v, steer = bicycle_step(car, *veh, action, p.dt, p.max_speed, p.max_accel)
-    moving = move_obstacles(moving, case.lot, p.dt) if len(moving) else moving
+    moving = move_obstacles(moving, case.lot, p.dt, case.obstacles, car.footprint(x, y, yaw)) if len(moving) else moving
     coll, margin = collision(car, x, y, yaw, case, moving)
     dist, err, inside, corners = parking_errors(car, x, y, yaw, case.spot)
     strict = inside and abs(err) <= p.strict_yaw and abs(v) <= p.strict_speed and not coll

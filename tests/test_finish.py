@@ -1,5 +1,5 @@
 """The Reeds-Shepp finish (jaxpark.finish): a clear shot is taken and parks strictly; a shot a
-box, a thin pole or a pedestrian blocks is not taken.
+box, a thin pole or a pedestrian standing in the way blocks is not taken.
 
 The lot: BASE_CASE's bay (spot at x = 10, facing +y, a neighbour at x = 7.5) and the car 6.7 m
 in front of it, on the bay's axis and heading: the shortest path is a straight reverse into the
@@ -71,17 +71,21 @@ def test_a_shot_through_an_obstacle_is_not_taken(tmp_path, size):
     assert not bool(ep.final.info["collision"])
 
 
-def test_a_pedestrian_crossing_the_shot_stops_it_until_it_has_passed(tmp_path):
+def test_a_pedestrian_in_the_way_stops_the_shot_and_one_that_yields_does_not(tmp_path):
     env = _env()
-    # Walks along y = 5.8 toward the bay's axis: at x = 10 after about 2.5 s, when the car
-    # reversing out of y = 8 would be there.
-    walker = {"x": 12.8, "y": 5.8, "yaw": 0.0, "length": 0.5, "width": 0.5, "vx": -1.2, "vy": 0.0}
+    # Standing on the bay's axis, between the car and the bay: every straight shot meets it.
+    standing = {"x": 10.0, "y": 5.8, "yaw": 0.0, "length": 0.5, "width": 0.5, "vx": 0.0, "vy": 0.0}
+    state = _state(tmp_path, env, moving=[standing])
+    plan = _plan(env.params, state)
+    assert int(plan.candidate) != 0 and (not bool(plan.found) or float(plan.length) > 6.8)
+    ep = _episode(env, state)
+    assert not bool(ep.final.info["collision"])
+    # Walking along y = 5.8 toward the bay's axis, it would be there about when the car reversing
+    # out of y = 8 is: the prediction has it stop for the car (pedestrians yield, DESIGN §5), so
+    # the shot is taken, and the episode agrees: parked, no collision.
+    walker = dict(standing, x=12.8, vx=-1.2)
     state = _state(tmp_path, env, moving=[walker])
-    assert not bool(_plan(env.params, state).found)
-    # Walking away from the path instead, it does not stop the shot.
-    away = dict(walker, vx=1.2)
-    assert bool(_plan(env.params, _state(tmp_path, env, moving=[away])).found)
-    # Standing still, the car waits for the walker to pass, then the finish parks it.
+    assert bool(_plan(env.params, state).found)
     ep = _episode(env, state)
     assert bool(ep.final.info["success"]) and not bool(ep.final.info["collision"])
 

@@ -21,13 +21,13 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RECORDED = {
     "sac_perpendicular": ("perpendicular", 19),
     "sac_parallel": ("parallel", 18),
-    "sac_mixed": ("mixed", 14),
+    "sac_mixed": ("mixed", 15),
     "dqn_perpendicular": ("perpendicular", 18),
     "dqn_parallel": ("parallel", 14),
-    "dqn_mixed": ("mixed", 9),
+    "dqn_mixed": ("mixed", 10),
     "ddqn_perpendicular": ("perpendicular", 20),
     "ddqn_parallel": ("parallel", 13),
-    "ddqn_mixed": ("mixed", 8),
+    "ddqn_mixed": ("mixed", 7),
 }
 
 

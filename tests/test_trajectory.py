@@ -13,7 +13,8 @@ import jaxpark
 import reference as ref
 from jaxpark.cases import pad_case
 from jaxpark.decisions import make_rollout, rollout
-from jaxpark.trajectory import Trajectory, check_trajectory
+from jaxpark.pedestrians import YIELD_MARGIN
+from jaxpark.trajectory import Trajectory, check_trajectory, moving_obstacle_track
 
 DT = 0.1
 CONST = (0.6, 0.05)
@@ -256,26 +257,35 @@ def test_check_catches_an_obstacle_between_samples(tmp_path):
     assert check_trajectory(free, tr).collision_free
 
 
-def test_check_catches_a_moving_obstacle(tmp_path):
-    """The car waits at the start; a box walks into its nose at about t = 1.73 s."""
+def test_a_pedestrian_yields_to_a_waiting_car_and_a_driving_car_still_hits_it(tmp_path):
+    """A box walks at the nose of a car that waits at the start: it stops short of the car (the
+    pedestrian yields, DESIGN §5) where the reference law stops it; the check finds no collision.
+    A car that then drives on into the waiting box collides, at the time the reference says."""
     ped = {"x": 9.0, "y": 8.0, "yaw": 0.0, "length": 0.5, "width": 0.5, "vx": -1.0, "vy": 0.0}
     case = casekit.load_one(tmp_path, casekit.case_dict(name="ped", moving=[ped]))
     n = 41
     tr = _traj(np.full(n, 4.0), np.full(n, 8.0), np.zeros(n))
-    chk = check_trajectory(case, tr)
-    assert not chk.collision_free
-    hits = [p for p in chk.problems if "moving obstacle" in p]
-    assert hits, chk.problems
-    t_hit = float(hits_time(hits[0]))
-    assert 1.7 <= t_hit <= 1.85, hits[0]
-    # the reference motion law agrees on when: front of the car at x = 7.02
-    m = ref.move_obstacles(np.array([[9.0, 8.0, 0.0, 0.5, 0.5, -1.0, 0.0]]), np.array([20.0, 20.0]))
-    k = 1
+    assert check_trajectory(case, tr).collision_free
+    poses = np.stack([tr.x, tr.y, tr.yaw], axis=1)
+    track = moving_obstacle_track(case, n, DT, poses)
+    front = 4.0 + 2.30 + 0.72                                    # the car's nose, x = 7.02
+    gap = track[-1, 0, 0] - 0.25 - front
+    assert YIELD_MARGIN <= gap <= YIELD_MARGIN + 0.1 + 1e-5, gap   # waits a step short of the margin
     foot = ref.DEFAULT_CAR.footprint(4.0, 8.0, 0.0)
-    while not ref.boxes_overlap(foot, m[0, :5]):
-        m, k = ref.move_obstacles(m, np.array([20.0, 20.0])), k + 1
-    assert abs(k * DT - t_hit) <= DT
-    # the same wait, the box walking away: no collision
+    m = np.array([[9.0, 8.0, 0.0, 0.5, 0.5, -1.0, 0.0]])
+    static = ref.ref_case(case).obstacles
+    for _ in range(n - 1):
+        m = ref.move_obstacles(m, np.array([20.0, 20.0]), DT, static, foot)
+    np.testing.assert_allclose(track[-1, 0, :2], m[0, :2], atol=1e-4)
+    # Driving on at 1 m/s into the waiting box: a collision once the nose reaches it.
+    x = np.concatenate([np.full(n, 4.0), 4.0 + 0.1 * np.arange(1, 11)])
+    drive = _traj(x, np.full(len(x), 8.0), np.zeros(len(x)), v=np.r_[np.zeros(n), np.ones(10)])
+    chk = check_trajectory(case, drive)
+    hits = [p for p in chk.problems if "moving obstacle" in p]
+    assert hits and not chk.collision_free, chk.problems
+    t_hit = float(hits_time(hits[0]))
+    assert (n - 1) * DT < t_hit <= (n - 1) * DT + (gap + 0.1) / 1.0 + DT, (t_hit, gap)
+    # The same wait, the box walking away: it never comes back.
     away = casekit.load_one(tmp_path, casekit.case_dict(name="away", moving=[{**ped, "vx": 1.0}]))
     assert check_trajectory(away, tr).collision_free
 
