@@ -113,7 +113,7 @@ class EnvConfig:
     """
 
     # The lot and the car.
-    scenario: str = "perpendicular"      # lot generator: "perpendicular", "parallel" or "mixed"
+    scenario: str = "perpendicular"      # lot generator: "perpendicular", "parallel", "mixed" or "tpcap"
     car: str = "default"                 # car preset: "default" or "tpcap"
     lot_width: float = 20.0              # m
     lot_height: float = 20.0             # m

@@ -19,13 +19,15 @@ import json
 import sys
 import time
 
+from jaxpark.scenarios import ALL_SCENARIOS
+
 
 def _parser():
     p = argparse.ArgumentParser(prog="python -m jaxpark.evaluate", description="Evaluate a trained parking policy.")
     p.add_argument("--policy", required=True, help="policy directory (OUT/policy of jaxpark.train, or policies/sac_X)")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--cases", help="a jaxpark-cases JSON file or TPCAP CSV")
-    src.add_argument("--scenario", choices=["perpendicular", "parallel", "mixed"], help="fresh random lots of this scenario")
+    src.add_argument("--scenario", choices=ALL_SCENARIOS, help="fresh random lots of this scenario")
     p.add_argument("--episodes", type=int, default=100, help="number of random lots with --scenario (default 100)")
     p.add_argument("--seed", type=int, default=12345, help="seed of the random lots and of the sensor noise")
     p.add_argument("--check", action="store_true", help="verify the trajectories with check_trajectory with --scenario too")

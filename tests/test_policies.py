@@ -28,6 +28,7 @@ RECORDED = {
     "ddqn_perpendicular": ("perpendicular", 20),
     "ddqn_parallel": ("parallel", 13),
     "ddqn_mixed": ("mixed", 7),
+    "sac_tpcap": ("tpcap", 18),
 }
 
 
