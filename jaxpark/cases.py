@@ -362,6 +362,22 @@ def polygon_vertices(polygon) -> np.ndarray:
     return polygon[:n]
 
 
+def read_case_text(path: str, kind: str) -> str:
+    """The UTF-8 text of a case file; a missing, unreadable or non-UTF-8 file raises
+    :class:`CaseError` naming the file (``kind``: what the file should be, for the message)."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            return f.read()
+    except FileNotFoundError:
+        raise CaseError(f"{path}: no such case file") from None
+    except IsADirectoryError:
+        raise CaseError(f"{path}: is a directory, not a case file") from None
+    except UnicodeDecodeError as e:
+        raise CaseError(f"{path}: not valid UTF-8 {kind}: {e}") from None
+    except OSError as e:
+        raise CaseError(f"{path}: cannot read the case file: {e.strerror or e}") from None
+
+
 def load_cases(path: str | os.PathLike, max_obstacles: int = MAX_OBSTACLES, max_moving: int = MAX_MOVING,
                max_vertices: int = MAX_VERTICES) -> list[Case]:
     """Loads and validates a ``jaxpark-cases/1`` or ``/2`` JSON file, or a TPCAP CSV (``*.csv``,
@@ -378,19 +394,13 @@ def load_cases(path: str | os.PathLike, max_obstacles: int = MAX_OBSTACLES, max_
     if path.lower().endswith(".csv"):
         from jaxpark.tpcap import load_tpcap
         return [load_tpcap(path, max_vertices=max_vertices)]
+    text = read_case_text(path, "JSON")
     try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
-    except FileNotFoundError:
-        raise CaseError(f"{path}: no such case file") from None
-    except IsADirectoryError:
-        raise CaseError(f"{path}: is a directory, not a case file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
         raise CaseError(f"{path}: not valid UTF-8 JSON: {e}") from None
     except RecursionError:
         raise CaseError(f"{path}: not a case file: JSON nested too deeply") from None
-    except OSError as e:
-        raise CaseError(f"{path}: cannot read the case file: {e.strerror or e}") from None
     if not isinstance(data, dict):
         raise CaseError(f"{path}: field 'format': the file must hold a JSON object with 'format' and 'cases'")
     if data.get("format") not in FORMATS:

@@ -30,7 +30,8 @@ import os
 import numpy as np
 
 from jaxpark import geometry, vehicle
-from jaxpark.cases import MAX_OBSTACLES, MAX_MOVING, MAX_VERTICES, Case, CaseError, case_problems, polygon_arrays
+from jaxpark.cases import (MAX_MOVING, MAX_OBSTACLES, MAX_VERTICES, Case, CaseError, case_problems, polygon_arrays,
+                           read_case_text)
 
 #: m from the start / goal coordinates to the border of the planning area, in x and y.
 AREA_MARGIN = 8.0
@@ -57,17 +58,7 @@ def read_tpcap(path: str | os.PathLike, max_vertices: int = MAX_VERTICES):
     simple or has more than ``max_vertices`` vertices."""
     path = os.fspath(path)
     name = os.path.splitext(os.path.basename(path))[0]
-    try:
-        with open(path, encoding="utf-8") as f:
-            text = f.read()
-    except FileNotFoundError:
-        raise CaseError(f"{path}: no such case file") from None
-    except IsADirectoryError:
-        raise CaseError(f"{path}: is a directory, not a case file") from None
-    except UnicodeDecodeError:
-        raise CaseError(f"{path}: case {name!r}: not a TPCAP CSV: the file is not UTF-8 text") from None
-    except OSError as e:
-        raise CaseError(f"{path}: cannot read the case file: {e.strerror or e}") from None
+    text = read_case_text(path, "TPCAP CSV")
     tokens = [t.strip() for t in text.replace("\n", ",").replace("\r", ",").split(",")]
     tokens = [t for t in tokens if t]
     labels = ["start.x", "start.y", "start.yaw", "goal.x", "goal.y", "goal.yaw", "obstacles"]

@@ -97,7 +97,7 @@ def test_unreadable_tpcap_files(tmp_path):
     with pytest.raises(CaseError, match="is a directory"):
         load_cases(tmp_path / "Dir.csv")
     (tmp_path / "Bin.csv").write_bytes(b"\xff\xfe\x00garbage")
-    with pytest.raises(CaseError, match="not UTF-8"):
+    with pytest.raises(CaseError, match="not valid UTF-8 TPCAP CSV"):
         load_cases(tmp_path / "Bin.csv")
     (tmp_path / "Empty.csv").write_text("")
     with pytest.raises(CaseError, match="start.x"):
