@@ -40,11 +40,13 @@ def _parser():
 
 
 def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256) -> dict:
-    """Results dict (DESIGN.md §7) of ``policy`` (a LoadedPolicy) on a list of cases."""
+    """Results dict (DESIGN.md §7) of ``policy`` (a LoadedPolicy) on a list of cases, with the path
+    quality of every case (``jaxpark.trajectory.path_quality``: length, gear shifts, duration,
+    largest steering rate) and its summary over successes and failures (``path_quality``)."""
     import numpy as np
 
     from jaxpark.decisions import rollout_cases, trajectory_from_rollout
-    from jaxpark.trajectory import check_trajectory
+    from jaxpark.trajectory import check_trajectory, path_quality, quality_summary
 
     per_case, timing = [], {"compile_s": 0.0, "run_s": 0.0}
     ec = policy.env_config
@@ -52,13 +54,14 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256)
     for index, case, one in runs:
         entry = {"name": case.name or f"case-{index:03d}", "strict": bool(one["success"]), "loose": bool(one["loose_success"]),
                  "collision": bool(one["collision"]), "steps": int(one["steps"])}
+        traj = trajectory_from_rollout(one, ec.dt, policy.method)
+        entry.update(path_quality(traj))
         if check:
-            traj = trajectory_from_rollout(one, ec.dt, policy.method)
             res = check_trajectory(case, traj, max_speed=ec.max_speed, strict_yaw_deg=ec.strict_yaw_deg,
                                    strict_speed=ec.strict_speed, loose_distance=ec.loose_distance,
                                    loose_yaw_deg=ec.loose_yaw_deg)
             entry.update(strict=bool(res.ok), loose=bool(res.loose), collision=not res.collision_free or entry["collision"],
-                         sim_strict=bool(one["success"]), length_m=round(res.length_m, 3), gear_shifts=res.gear_shifts)
+                         sim_strict=bool(one["success"]))
         per_case.append(entry)
     compile_s, run_s = timing["compile_s"], timing["run_s"]
     n = len(per_case)
@@ -67,7 +70,21 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256)
     return {"n": n, "strict_success": mean("strict"), "loose_success": mean("loose"), "collision_rate": mean("collision"),
             "timeout_rate": timeout, "mean_steps": mean("steps"), "method": policy.method, "policy": policy.path,
             "checked": bool(check), "compile_s": round(max(compile_s, 0.0), 3),
-            "plan_ms_per_case": round(1000 * run_s / max(n, 1), 3), "per_case": per_case}
+            "plan_ms_per_case": round(1000 * run_s / max(n, 1), 3), "path_quality": quality_summary(per_case),
+            "per_case": per_case}
+
+
+def describe_quality(summary: dict) -> str:
+    """One line of path quality: median / 95th percentile of each metric, successes and failures."""
+    parts = []
+    for group in ("success", "failure"):
+        q = summary.get(group) or {}
+        if not q.get("n"):
+            continue
+        cell = lambda key, unit="": f"{q[key]['median']:g} / {q[key]['p95']:g}{unit}"
+        parts.append(f"{group} (n={q['n']}): gear shifts {cell('gear_shifts')}, length {cell('length_m', ' m')}, "
+                     f"duration {cell('duration_s', ' s')}, max steering rate {cell('max_steer_rate', ' rad/s')}")
+    return "path quality, median / p95: " + "; ".join(parts)
 
 
 def main(argv=None) -> int:
@@ -106,7 +123,9 @@ def main(argv=None) -> int:
     result["source"] = args.cases or f"{args.scenario} x {args.episodes} (seed {args.seed})"
     if args.set:
         result["env_overrides"] = list(args.set)
-    print(json.dumps({k: v for k, v in result.items() if k != "per_case"}))
+    print(json.dumps({k: v for k, v in result.items() if k not in ("per_case", "path_quality")}))
+    if result.get("path_quality"):
+        print(describe_quality(result["path_quality"]))
     if args.json:
         from jaxpark.fileio import WriteError, write_json
         try:

@@ -151,6 +151,39 @@ def path_stats(traj: Trajectory) -> tuple[float, int]:
     return float(np.abs(ds).sum()), shifts
 
 
+#: The keys of :func:`path_quality`.
+QUALITY_KEYS = ("length_m", "gear_shifts", "duration_s", "max_steer_rate")
+
+
+def path_quality(traj: Trajectory) -> dict:
+    """How good a path is, success or not: ``length_m`` (arc length), ``gear_shifts`` (driving
+    direction reversals), ``duration_s`` (time from the start to the last sample: the time to
+    park when it parks) and ``max_steer_rate`` (rad/s, the largest change of the steering angle
+    between samples per second)."""
+    length, shifts = path_stats(traj)
+    rate = float(np.max(np.abs(np.diff(traj.steer))) / traj.dt) if len(traj) > 1 and traj.dt > 0 else 0.0
+    duration = float(traj.t[-1] - traj.t[0]) if len(traj) else 0.0
+    return {"length_m": round(length, 3), "gear_shifts": shifts, "duration_s": round(duration, 3),
+            "max_steer_rate": round(rate, 4)}
+
+
+def quality_summary(rows: list[dict], success_key: str = "strict") -> dict:
+    """Median, 95th percentile and mean of each :data:`QUALITY_KEYS` metric over ``rows`` (dicts
+    holding them), for all rows and apart for those that succeeded (``success_key``) and those
+    that did not: ``{"all" | "success" | "failure": {"n", METRIC: {"median", "p95", "mean"}}}``."""
+    out = {}
+    for group, keep in (("all", lambda r: True), ("success", lambda r: bool(r[success_key])),
+                        ("failure", lambda r: not r[success_key])):
+        chosen = [r for r in rows if keep(r)]
+        entry = {"n": len(chosen)}
+        for key in QUALITY_KEYS:
+            values = np.asarray([r[key] for r in chosen], np.float64)
+            entry[key] = ({"median": round(float(np.median(values)), 3), "p95": round(float(np.percentile(values, 95)), 3),
+                           "mean": round(float(values.mean()), 3)} if len(values) else None)
+        out[group] = entry
+    return out
+
+
 def _signed_steps(traj: Trajectory) -> np.ndarray:
     dx, dy = np.diff(traj.x), np.diff(traj.y)
     mid = traj.yaw[:-1] + 0.5 * np.angle(np.exp(1j * np.diff(traj.yaw)))

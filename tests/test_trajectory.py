@@ -323,3 +323,22 @@ def test_rollout_with_action_repeat_holds_each_decision(perp_env, base_case):
     assert chk.drivable and chk.collision_free, chk.problems
     with pytest.raises(ValueError, match="action_repeat"):
         make_rollout(perp_env.params, policy, 40, action_repeat=0)
+
+
+def test_path_quality_by_closed_form():
+    """Forward 2 m, back 1 m, forward 0.5 m at 1 m/s (dt = 0.1): 3.5 m, two gear shifts, 3.5 s;
+    the steering steps from 0 to 0.2 rad in one sample: 2 rad/s. The summary splits successes
+    from failures."""
+    from jaxpark.trajectory import path_quality, quality_summary
+    ds = np.r_[np.full(20, 0.1), np.full(10, -0.1), np.full(5, 0.1)]
+    x = np.r_[0.0, np.cumsum(ds)]
+    steer = np.zeros(len(x))
+    steer[10:] = 0.2
+    q = path_quality(_traj(x, np.zeros(len(x)), np.zeros(len(x)), steer=steer))
+    assert q == {"length_m": 3.5, "gear_shifts": 2, "duration_s": 3.5, "max_steer_rate": 2.0}
+    rows = [dict(q, strict=True), dict(q, strict=True, gear_shifts=4), dict(q, strict=False, gear_shifts=30)]
+    summary = quality_summary(rows)
+    assert summary["all"]["n"] == 3 and summary["success"]["n"] == 2 and summary["failure"]["n"] == 1
+    assert summary["success"]["gear_shifts"] == {"median": 3.0, "p95": 3.9, "mean": 3.0}
+    assert summary["failure"]["gear_shifts"]["median"] == 30.0
+    assert quality_summary([dict(q, strict=True)])["failure"] == {"n": 0, **{k: None for k in q}}
