@@ -40,18 +40,24 @@ shot_distance: 15.0       # m, ... from nodes whose Reeds-Shepp heuristic is bel
 shot_near: 2.0            # m, a node at heuristic h shoots every max(1, h / shot_near) expansions
 shot_candidates: 6        # Reeds-Shepp words per shot checked for collisions, shortest first
 shot_targets: 2           # with two trees: nodes of the other tree a shot aims at (best first)
+shot_backoff: 50          # a tree's shot interval grows by its base value per this many failed
+                          #    shots (cluttered lots: fewer futile shots); 0 = never
 direction: both           # forward (start -> goal), backward (goal -> start: unparking) or both
                           #    (two trees, interleaved, joined by shots)
 refine_levels: 2          # a tree whose open list runs dry (cells too coarse for a tight spot)
                           #    restarts on a grid twice as fine, at most this many times
 
-# --- Tight spots (a car in a narrow slot): a node from which no primitive runs its whole length
-#     with `margin` is expanded again with `tight_margin` (poses checked finely enough for that
-#     margin to cover the sweep); there cut primitives down to `tight_min_step_length` are kept
-#     and the children are told apart on a grid `tight_refine` times finer in x, y and yaw.
+# --- Tight spots (a car in a narrow slot): a node from which no primitive gets as far as
+#     `tight_reach` of its length with `margin` is expanded again with `tight_margin` (poses
+#     checked finely enough for that margin to cover the sweep); there cut primitives down to
+#     `tight_min_step_length` are kept and the children are told apart on cells of `tight_cell`
+#     and `tight_yaw_bins`.
 tight_margin: 0.02        # m, footprint inflation in tight spots (<= margin; 0 = no tight mode)
+tight_reach: 0.75         # share of a primitive's length that some primitive must get as far as
+                          #    for a node not to be tight
 tight_min_step_length: 0.05  # m, shortest cut primitive kept in a tight spot
-tight_refine: 20          # finer cells for the children of tight nodes (0.025 m, 0.25 degree)
+tight_cell: 0.025         # m, x/y cell of the children of tight nodes
+tight_yaw_bins: 1440      # their heading cells over 360 degrees (1440: 0.25 degree)
 
 # --- Limits of one search.
 time_limit_s: 1.0         # s, budget of one search; the best partial path is returned when it runs out;

@@ -65,16 +65,21 @@ class HybridAStarConfig:
     shot_near: float = 2.0              # m: every max(1, h / shot_near) expansions (closer: more often)
     shot_candidates: int = 6            # how many Reeds-Shepp paths (shortest first) a shot checks
     shot_targets: int = 2               # with two trees: how many nodes of the other tree a shot aims at
+    shot_backoff: int = 50              # a tree's shot interval grows by its base value per this many
+                                        # failed shots (0: never)
     direction: str = "both"             # "forward" (start -> goal), "backward" (goal -> start) or "both"
     refine_levels: int = 2              # a tree whose open list runs dry restarts on a grid twice as
                                         # fine (cells / 2, yaw bins * 2), at most this many times
-    # Tight spots: a node from which no primitive runs its whole length with ``margin`` (a car in a
-    # narrow slot) is expanded again with ``tight_margin`` (sampled finely enough that this margin
-    # covers the sweep), keeps cut primitives down to ``tight_min_step_length``, and its children
-    # are told apart on a grid ``tight_refine`` times finer in x, y and yaw.
+    # Tight spots: a node from which no primitive gets as far as ``tight_reach`` of its length with
+    # ``margin`` (a car in a narrow slot) is expanded again with ``tight_margin`` (sampled finely
+    # enough that this margin covers the sweep), keeps cut primitives down to
+    # ``tight_min_step_length``, and its children are told apart on cells of ``tight_cell`` m and
+    # ``tight_yaw_bins`` headings.
     tight_margin: float = 0.02          # m; 0: no tight mode
+    tight_reach: float = 0.75           # share of a primitive's length
     tight_min_step_length: float = 0.05  # m
-    tight_refine: int = 20              # cells / 20 (0.025 m), yaw bins * 20 (0.25 degree) by default
+    tight_cell: float = 0.025           # m, x/y cell of the children of tight nodes
+    tight_yaw_bins: int = 1440          # their heading cells over 360 degrees (0.25 degree)
     # Limits.
     time_limit_s: float = 1.0           # s, budget of one search, on the clock below; 0: no clock
                                         # limit (only max_expansions stops the search)
@@ -119,8 +124,10 @@ def as_config(config: HybridAStarConfig | dict | None) -> HybridAStarConfig:
         raise ValueError(f"time_limit_clock must be 'cpu' or 'wall', got {cfg.time_limit_clock!r}")
     if not 0.0 <= cfg.tight_margin <= cfg.margin:
         raise ValueError(f"tight_margin must be in [0, margin = {cfg.margin}], got {cfg.tight_margin}")
-    if cfg.tight_refine < 1:
-        raise ValueError(f"tight_refine must be >= 1, got {cfg.tight_refine}")
+    if not 0.0 < cfg.tight_reach <= 1.0:
+        raise ValueError(f"tight_reach must be in (0, 1], got {cfg.tight_reach}")
+    if not cfg.tight_cell > 0.0 or cfg.tight_yaw_bins < 1:
+        raise ValueError(f"tight_cell must be > 0 and tight_yaw_bins >= 1, got {cfg.tight_cell}, {cfg.tight_yaw_bins}")
     if not cfg.time_limit_s >= 0.0:
         raise ValueError(f"time_limit_s must be >= 0 (0: no clock limit), got {cfg.time_limit_s}")
     return cfg

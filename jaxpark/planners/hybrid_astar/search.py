@@ -79,12 +79,15 @@ class SearchResult:
 class TightMode:
     """How tight nodes are expanded (see :class:`SearchTree`): the problem with the footprint
     inflated by ``tight_margin``, primitives sampled so that this margin covers the sweep, the
-    fewest samples a cut primitive keeps, and how much finer the children's cells are."""
+    fewest samples a cut primitive keeps, and the children's cells (``cell`` m, ``yaw_bins``
+    headings; ``ny`` cells across the lot's height)."""
 
     prob: Problem
     prims: Primitives
     min_samples: int
-    refine: int
+    cell: float
+    yaw_bins: int
+    ny: int
 
     @classmethod
     def build(cls, prob: Problem, cfg: HybridAStarConfig) -> "TightMode | None":
@@ -94,7 +97,8 @@ class TightMode:
                                    collision_step=min(cfg.collision_step, prob.covering_step(cfg.tight_margin)))
         tprob = Problem(prob.case, tcfg)
         prims = Primitives(tprob, tcfg)
-        return cls(tprob, prims, max(1, math.ceil(cfg.tight_min_step_length / prims.step - 1e-9)), cfg.tight_refine)
+        return cls(tprob, prims, max(1, math.ceil(cfg.tight_min_step_length / prims.step - 1e-9)), cfg.tight_cell,
+                   cfg.tight_yaw_bins, int(math.ceil(prob.lot[1] / cfg.tight_cell)) + 1)
 
 
 class SearchTree:
@@ -106,11 +110,12 @@ class SearchTree:
     from node ``a`` to node ``b`` of the other tree joins the two trees into a whole path; the
     other tree's root is the target itself, so a plain shot to the target is one such join.
 
-    A node from which no primitive runs its whole length (a car in a narrow slot) is *tight*:
+    A node from which no primitive gets as far as ``tight_reach`` of its length (a car in a
+    narrow slot) is *tight*:
     with ``tight`` set it is expanded again with the smaller margin of ``tight``, cut
-    primitives down to its shorter minimum are kept, and its children are told apart on cells
-    ``tight.refine`` times finer (kept in a dict), so the small back-and-forth moves that get a
-    car out of (or into) a slot are not merged away by the coarse grid.
+    primitives down to its shorter minimum are kept, and its children are told apart on much
+    finer cells (``tight.cell``, ``tight.yaw_bins``; kept in a set and a dict), so the small
+    back-and-forth moves that get a car out of (or into) a slot are not merged away by the grid.
     """
 
     def __init__(self, prob: Problem, cfg: HybridAStarConfig, prims: Primitives, root, target, backward: bool,
@@ -138,6 +143,7 @@ class SearchTree:
         rev = np.where(dirs < 0, cfg.reverse_cost, 1.0)
         self.cost_per_m = rev + cfg.steer_cost * prims.steer_frac
         self.min_samples = max(1, math.ceil(cfg.min_step_length / prims.step - 1e-9))
+        self.tight_reach = cfg.tight_reach * prims.length   # m: a node whose primitives all stop short is tight
         self.kmax = prob.kmax
         # Node storage: NumPy arrays grown by doubling; n nodes in use.
         cap = 1024
@@ -158,6 +164,7 @@ class SearchTree:
         self.counter = 1
         self.expansions = self.shots = 0
         self.since_shot = 10 ** 9
+        self.failed_shots = 0
         self.best_node = 0
         self.reason = ""
         self.done = False
@@ -198,9 +205,10 @@ class SearchTree:
         return (ix * self.ny + iy) * self.nyaw + iw
 
     def fine_cell_of(self, x, y, w):
-        """Ids of the fine cells (``tight.refine`` times finer) of poses, from ``n_cells`` on."""
-        f = self.tight.refine
-        res, ny, nyaw = self.res / f, self.ny * f, self.nyaw * f
+        """Ids of the fine cells (``tight.cell`` m, ``tight.yaw_bins`` headings) of poses, from
+        ``n_cells`` on."""
+        T = self.tight
+        res, ny, nyaw = T.cell, T.ny, T.yaw_bins
         ix = (x * (1.0 / res)).astype(np.intp)
         iy = (y * (1.0 / res)).astype(np.intp)
         iw = ((w + math.pi) * (nyaw / TWO_PI)).astype(np.intp) % nyaw
@@ -312,16 +320,18 @@ class SearchTree:
         cw, sw = math.cos(w), math.sin(w)
         center = (x + prob.center_offset * cw, y + prob.center_offset * sw)
         T = self.tight
-        # The expansion with the tight margin when tight (no primitive runs its whole length with
-        # `margin`). A child of a tight node (a fine cell) tries the tight margin first: if no
-        # primitive runs its whole length even so, none does with the larger margin either.
+        # The expansion with the tight margin when tight (with `margin`, no primitive gets as far
+        # as tight_reach of its length). A child of a tight node (a fine cell) tries the tight
+        # margin first: if no primitive gets that far (less a sample) even so, none does with the
+        # larger margin.
         last = None
         if T is not None and self.cell[i] >= self.n_cells:
             last, hit_px = self._cut(T.prob, T.prims, x, y, w, cw, sw, center)
-            self.last_tight = not (last == T.prims.u.size - 1).any()
+            free = np.where(last >= 0, T.prims.u[last], 0.0)   # free length of each primitive
+            self.last_tight = not (free >= self.tight_reach - prims.step).any()
         if last is None or not self.last_tight:
             last_n, px_n = self._cut(prob, prims, x, y, w, cw, sw, center)
-            self.last_tight = T is not None and not (last_n == prims.u.size - 1).any()
+            self.last_tight = T is not None and not (np.where(last_n >= 0, prims.u[last_n], 0.0) >= self.tight_reach - 1e-9).any()
             if self.last_tight and last is None:
                 last, hit_px = self._cut(T.prob, T.prims, x, y, w, cw, sw, center)
         if self.last_tight:
@@ -338,13 +348,17 @@ class SearchTree:
             hr = self.hrs[i]
             if self.other is not None and self.other.n > 1:
                 hr = min(hr, cfg.shot_near * cfg.shot_every)  # the other tree may be near
-            if hr <= cfg.shot_distance and self.since_shot >= min(cfg.shot_every, max(1.0, hr / cfg.shot_near)):
+            # Shots that keep failing (cluttered lots) are tried less often: the interval grows by
+            # its base value per shot_backoff failed shots of this tree.
+            backoff = 1.0 + self.failed_shots / cfg.shot_backoff if cfg.shot_backoff > 0 else 1.0
+            if hr <= cfg.shot_distance and self.since_shot >= backoff * min(cfg.shot_every, max(1.0, hr / cfg.shot_near)):
                 self.since_shot = 0
                 self.shots += 1
                 path = self.try_shot(i)
                 if path is not None:
                     self.path, self.done = path, True
                     return True
+                self.failed_shots += 1
         ok = np.flatnonzero(last >= min_samples - 1)
         if not len(ok):
             return False
