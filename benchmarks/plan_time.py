@@ -55,7 +55,7 @@ import jaxpark
 from jaxpark.cases import Case
 from jaxpark.planners.dispatch import hybrid_astar_planner, policy_planner
 from jaxpark.decisions import rollout_cases
-from jaxpark.trajectory import Trajectory, check_trajectory
+from jaxpark.trajectory import Trajectory, check_trajectory, path_quality, quality_summary
 
 LEARNED = ("sac", "dqn", "ddqn")
 ALL_METHODS = ("hybrid_astar",) + LEARNED
@@ -120,7 +120,8 @@ def judge(case: Case, traj: Trajectory) -> dict:
             "own_success": bool(traj.success), "length_m": float(check.length_m), "gear_shifts": int(check.gear_shifts),
             "final_position_error_m": float(check.final_position_error),
             "final_yaw_error_deg": float(np.degrees(abs(check.final_yaw_error))),
-            "drive_s": float(traj.t[-1] - traj.t[0]) if len(traj) else 0.0, "samples": len(traj)}
+            "drive_s": float(traj.t[-1] - traj.t[0]) if len(traj) else 0.0, "samples": len(traj),
+            **path_quality(traj)}
 
 
 def summarize(records: list[dict]) -> dict:
@@ -137,6 +138,7 @@ def summarize(records: list[dict]) -> dict:
         "mean_final_position_error_m": mean("final_position_error_m"),
         "mean_final_yaw_error_deg": mean("final_yaw_error_deg"), "mean_drive_s": mean("drive_s"),
         "mean_length_m_strict": mean("length_m", ok), "mean_gear_shifts_strict": mean("gear_shifts", ok),
+        "path_quality": quality_summary(records),
     }
 
 
@@ -229,6 +231,15 @@ def overall(methods: dict) -> dict:
     return out
 
 
+def _quality_cells(q: dict | None) -> list[str]:
+    """Gear shifts median / p95 (all cases), p95 of the failures, p95 steering rate (rad/s)."""
+    if not q or not q["all"]["n"]:
+        return ["–"] * 3
+    a, f = q["all"], q["failure"]
+    return [f"{a['gear_shifts']['median']:g} / {a['gear_shifts']['p95']:g}",
+            f"{f['gear_shifts']['p95']:g}" if f["n"] else "–", f"{a['max_steer_rate']['p95']:.2f}"]
+
+
 def tables(results: dict, scenarios: Sequence[str]) -> tuple[list[list[str]], list[list[str]], list[list[str]]]:
     """Rows of (1) Table II (methods x scenarios, time + overall quality), (2) details, (3) batched."""
     methods = results["methods"]
@@ -247,7 +258,8 @@ def tables(results: dict, scenarios: Sequence[str]) -> tuple[list[list[str]], li
                 _num(o["mean_final_position_error_m"]), _num(o["mean_final_yaw_error_deg"], "{:.1f}")] if o else ["–"] * 7
         t2.append(row)
     detail = [["method", "scenario", "n", "median", "p95", "compile/setup", "strict", "loose", "collision",
-               "length m", "shifts", "pos err m", "yaw err °", "drive s"]]
+               "length m", "shifts", "pos err m", "yaw err °", "drive s", "shifts p50/p95", "fail shifts p95",
+               "steer rate p95"]]
     for method, by_scen in methods.items():
         for s in scenarios:
             r = by_scen.get(s)
@@ -258,7 +270,7 @@ def tables(results: dict, scenarios: Sequence[str]) -> tuple[list[list[str]], li
                            _pct(r["strict_success"]), _pct(r["loose_success"]), _pct(r["collision_rate"]),
                            _num(r["mean_length_m"], "{:.1f}"), _num(r["mean_gear_shifts"], "{:.1f}"),
                            _num(r["mean_final_position_error_m"]), _num(r["mean_final_yaw_error_deg"], "{:.1f}"),
-                           _num(r["mean_drive_s"], "{:.1f}")])
+                           _num(r["mean_drive_s"], "{:.1f}"), *_quality_cells(r.get("path_quality"))])
     batched = [["method", "scenario", "n", "cases/s", "batch wall", "compile s", "strict (env)"]]
     for method, by_scen in methods.items():
         for s in scenarios:
