@@ -22,7 +22,8 @@ Methods:
   actions, the policy's own ``EnvConfig``; no auto-reset) until it parks, collides or runs out of
   ``max_steps``. The rollout is compiled once first (``compile_s``, reported apart), then every
   case is timed on its own with ``block_until_ready``. A method whose policy directory is
-  missing is skipped with a warning.
+  missing is skipped with a warning. ``sac+finish`` (``dqn+finish``, ``ddqn+finish``) is the
+  same policy deployed with the Reeds-Shepp finish (``finish=reeds_shepp``, :mod:`jaxpark.finish`).
 
 ``--batched`` also plans all cases of a scenario in one vmapped, jitted call
 (:func:`jaxpark.decisions.rollout_cases` with the whole group as one batch) and reports cases per second.
@@ -58,7 +59,9 @@ from jaxpark.decisions import rollout_cases
 from jaxpark.trajectory import Trajectory, check_trajectory, path_quality, quality_summary
 
 LEARNED = ("sac", "dqn", "ddqn")
-ALL_METHODS = ("hybrid_astar",) + LEARNED
+#: A learned method deployed with the Reeds-Shepp finish (``--set finish=reeds_shepp``): "sac+finish".
+FINISH_SUFFIX = "+finish"
+ALL_METHODS = ("hybrid_astar",) + LEARNED + tuple(m + FINISH_SUFFIX for m in LEARNED)
 
 
 def log(msg: str) -> None:
@@ -156,9 +159,12 @@ def _policies_module():
     return importlib.import_module("jaxpark.policies")
 
 
-def load_learned(policy_dir: str, method: str, max_steps: int | None):
-    """A policy directory's policy (its own ``EnvConfig``, ``max_steps`` overridden when given)."""
+def load_learned(policy_dir: str, method: str, max_steps: int | None, finish: bool = False):
+    """A policy directory's policy (its own ``EnvConfig``, ``max_steps`` overridden when given;
+    deployed with the Reeds-Shepp finish when ``finish``)."""
     policy = _policies_module().load_policy(policy_dir)
+    if finish:
+        policy = policy.with_env(["finish=reeds_shepp"])
     got = getattr(policy, "method", method)
     if got != method:
         warnings.warn(f"{policy_dir} holds a {got!r} policy, benchmarked under {method!r}")
@@ -392,10 +398,11 @@ def main(argv: Sequence[str] | None = None) -> dict:
                 if args.batched:
                     by_scen[sc]["batched"] = None  # a sequential search: nothing to vmap
         else:
-            found = {sc: policy_dir_for(method, sc, args.policies_dir, overrides) for sc in scen_order}
+            base = method.removesuffix(FINISH_SUFFIX)   # "sac+finish": sac's policy, with the finish
+            found = {sc: policy_dir_for(base, sc, args.policies_dir, overrides) for sc in scen_order}
             if all(d is None for d, _ in found.values()):
-                looked = ", ".join(sorted({os.path.join(args.policies_dir, f"{method}_{sc}") for sc in scen_order + ["mixed"]}))
-                msg = (f"no policy directory for {method} (looked for {looked}" + (f"; --policy {overrides[method]}" if method in overrides else "")
+                looked = ", ".join(sorted({os.path.join(args.policies_dir, f"{base}_{sc}") for sc in scen_order + ["mixed"]}))
+                msg = (f"no policy directory for {method} (looked for {looked}" + (f"; --policy {overrides[base]}" if base in overrides else "")
                        + "); train one or pass --policy METHOD=DIR")
                 warnings.warn(f"skipping {method}: {msg}")
                 results["skipped"][method] = msg
@@ -411,7 +418,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
                     log(f"{method} / {sc}: {note}")
                 if policy_dir not in loaded:
                     try:
-                        loaded[policy_dir] = load_learned(policy_dir, method, args.max_steps)
+                        loaded[policy_dir] = load_learned(policy_dir, base, args.max_steps, method != base)
                     except (ImportError, FileNotFoundError, OSError, ValueError, KeyError) as e:
                         warnings.warn(f"skipping {method} on {sc}: cannot load {policy_dir}: {e}")
                         results["skipped"][f"{method}/{sc}"] = f"cannot load {policy_dir}: {e}"
