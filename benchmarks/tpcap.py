@@ -16,6 +16,14 @@ Per case it prints and saves the planning time (``time_s``: wall, ``cpu_s``: thi
 time, steadier on a shared machine), the path length, the gear changes and the goal errors; the
 failures are listed with their reasons.
 
+Settings: ``configs/hybrid_astar.yaml`` (or ``--config``) with :data:`TPCAP_SETTINGS` on top
+(``heuristic_weight=4``; ``--set`` comes after them, so ``--set heuristic_weight=1.5`` gives the
+plain defaults back). TPCAP lots are up to 54 m x 21 m with up to 53 obstacles, several times the
+search space of a 20 m lot; a greedier search (f = g + 4 h) keeps every case within the 1 s
+budget (with the default 1.5 the largest one, Case19, needs about 9 s of CPU). The random 20 m
+lots keep the default, which gives them slightly fewer gear changes. The same settings on the
+command line: ``python -m jaxpark.plan --method hybrid_astar --set heuristic_weight=4 --cases ...``.
+
 Start-up (the Reeds-Shepp tables, built once per process and car) is done before any timing,
 by planning the case with the largest lot once (``warmup_s``); each case's ``setup_s`` is what
 was still built for it (0 after the warm-up). The machine's load average is recorded next to the
@@ -51,6 +59,8 @@ from jaxpark.tpcap import load_tpcap, tpcap_success  # noqa: E402
 
 DEFAULT_DIRS = ("/work/shared/tpcap", os.path.join(os.path.dirname(ROOT), "shared", "tpcap"))
 DEFAULT_JSON = os.path.join(ROOT, "benchmarks", "results", "tpcap.json")
+#: Config overrides for the TPCAP lots, applied before ``--set`` (see the module docstring).
+TPCAP_SETTINGS = ("heuristic_weight=4.0",)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -62,7 +72,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="write the results here (default: benchmarks/results/tpcap.json)")
     p.add_argument("--config", metavar="YAML", help="Hybrid A* config (default: configs/hybrid_astar.yaml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="Hybrid A* config override (repeatable)")
+                   help=f"Hybrid A* config override (repeatable; after {', '.join(TPCAP_SETTINGS)})")
     p.add_argument("--perturb", type=int, default=0, metavar="K",
                    help="also plan K perturbed copies of each case (start +-0.3 m, +-5 deg)")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbed starts (default 0)")
@@ -165,7 +175,8 @@ def main(argv=None) -> int:
         path = args.config
         if path is None and os.path.exists(hybrid_astar.DEFAULT_CONFIG_PATH):
             path = hybrid_astar.DEFAULT_CONFIG_PATH
-        cfg = hybrid_astar.load_hybrid_astar_config(path, args.overrides)
+        overrides = list(TPCAP_SETTINGS) + list(args.overrides)
+        cfg = hybrid_astar.load_hybrid_astar_config(path, overrides)
         cases = [load_tpcap(f) for f in files]
     except (ConfigError, ValueError, CaseError) as e:
         print(f"error: {e}", file=sys.stderr)
@@ -196,7 +207,7 @@ def main(argv=None) -> int:
           f"load {load_before[0]:.2f} -> {load_after[0]:.2f}")
     for f in summary["failures"]:
         print(f"  FAILED {f['name']}: {'; '.join(f['problems']) or 'unknown'}")
-    result = {"cases_dir": os.path.abspath(directory), "config": to_dict(cfg), "overrides": args.overrides,
+    result = {"cases_dir": os.path.abspath(directory), "config": to_dict(cfg), "overrides": overrides,
               "machine": _machine(), "load_average_before": list(load_before), "load_average_after": list(load_after),
               "warmup_s": warmup_s, "summary": summary, "cases": records}
     if extra:

@@ -3,8 +3,8 @@
 The planner solves small TPCAP cases validly (``jaxpark.tpcap.tpcap_success``); its polygon
 collision checks agree with ``jaxpark.geometry.box_polygon_overlap`` on random poses; a narrow
 parallel slot needs the tight-spot mode; a case walled off by a polygon is reported as a failure,
-not a crash; and ``python -m jaxpark.plan`` writes TPCAP trajectories in the file's own frame
-(Case13 sits near 1e9 m). Plans use the node budget only (no clock), so they do not depend on
+not a crash; ``python -m jaxpark.plan`` writes TPCAP trajectories in the file's own frame
+(Case13 sits near 1e9 m); and benchmarks/tpcap.py checks every case by the TPCAP rule. Plans use the node budget only (no clock), so they do not depend on
 how busy the machine is.
 """
 
@@ -141,3 +141,25 @@ def test_plan_writes_tpcap_trajectories_in_the_files_frame(tmp_path):
         assert rec["tpcap_success"] and rec["goal_error_m"] < 0.1 and rec["goal_error_deg"] < 2.0
         assert {"time_s", "length_m", "gear_shifts", "origin"} <= set(rec) and rec["csv"] == f"{name}.csv"
     assert summary["cases"]["Case13"]["origin"] == pytest.approx(list(_case(13).origin), rel=0, abs=1e-6)
+
+
+def test_the_tpcap_benchmark_checks_every_case(tmp_path):
+    """benchmarks/tpcap.py on a folder of two cases: the table, the JSON and the TPCAP verdicts."""
+    import importlib.util
+    import shutil
+
+    spec = importlib.util.spec_from_file_location("tpcap_bench", os.path.join(ROOT, "benchmarks", "tpcap.py"))
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    folder = tmp_path / "cases"
+    folder.mkdir()
+    for n in (17, 2):
+        shutil.copy(os.path.join(TPCAP_DIR, f"Case{n}.csv"), folder / f"Case{n}.csv")
+    shutil.copy(_walled_file(tmp_path), folder / "Case30.csv")
+    out = tmp_path / "tpcap.json"
+    assert bench.main(["--cases-dir", str(folder), "--json", str(out), "--no-progress", "--set", "time_limit_s=0"]) == 0
+    result = json.loads(out.read_text())
+    assert [r["name"] for r in result["cases"]] == ["Case2", "Case17", "Case30"]
+    assert [r["success"] for r in result["cases"]] == [True, True, False]
+    assert result["summary"]["solved"] == 2 and result["summary"]["failures"][0]["name"] == "Case30"
+    assert result["config"]["heuristic_weight"] == 4.0 and result["config"]["time_limit_s"] == 0.0
