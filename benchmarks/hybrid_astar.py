@@ -47,7 +47,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scenarios", default=",".join(jaxpark.SCENARIOS),
                    help="comma-separated scenarios to sample (default: all three)")
     p.add_argument("--cases", action="append", default=[], metavar="FILE",
-                   help="plan the cases of this jaxpark-cases/1 file instead of sampled lots (repeatable)")
+                   help="plan the cases of this jaxpark-cases JSON file or TPCAP CSV instead of sampled lots (repeatable)")
     p.add_argument("--drop-moving", action="store_true", help="drop moving obstacles from --cases files too")
     p.add_argument("--config", metavar="YAML", help="Hybrid A* config (default: configs/hybrid_astar.yaml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",

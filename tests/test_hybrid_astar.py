@@ -179,7 +179,7 @@ def test_profile_hits_every_steering_reversal_with_a_sample():
 
 def _with_boxes(case, boxes):
     """``case`` with extra static boxes ``[(x, y, yaw, length, width), ...]`` (capacity grown)."""
-    n, m = case.capacity
+    n, m = case.capacity[:2]
     case = jaxpark.cases.pad_case(case, n + len(boxes), m)
     obstacles = np.asarray(case.obstacles).copy()
     mask = np.asarray(case.obstacle_mask).copy()

@@ -231,6 +231,8 @@ def plan_demos(config: TrainConfig, progress: Callable | None = None):
 
 _CAR_FIELDS = ("length", "width", "wheelbase", "rear_overhang", "max_steer")
 _CASE_FIELDS = ("lot", "start", "spot", "obstacles", "obstacle_mask", "moving", "moving_mask")
+#: Saved since polygons exist; a file without them holds lots without polygons.
+_POLYGON_FIELDS = ("polygons", "polygon_mask")
 
 
 #: Demo config keys that change what :func:`plan_demos` makes (the others only shape training).
@@ -265,7 +267,7 @@ def save_demos(path, demos: Demos, binding: str | None = None) -> None:
     arrays = {f"buffer.{k}": v for k, v in host.buffer.data.items()}
     arrays.update({"pose": host.pose, "first": host.first, "count": host.count})
     arrays.update({f"car.{f}": getattr(host.cases.car, f) for f in _CAR_FIELDS})
-    arrays.update({f"cases.{f}": getattr(host.cases, f) for f in _CASE_FIELDS})
+    arrays.update({f"cases.{f}": getattr(host.cases, f) for f in _CASE_FIELDS + _POLYGON_FIELDS})
     if binding is not None:
         arrays["binding"] = np.asarray(binding)
     with atomic_write(path, "wb") as f:
@@ -307,7 +309,11 @@ def load_demos(path, binding: str | None = None) -> Demos:
         raise ValueError(f"{path}: not a jaxpark demonstration file (its arrays disagree in length)")
     buffer = rb.ReplayBuffer(data=data, pos=jnp.zeros((), jnp.int32), size=jnp.asarray(rows, jnp.int32), capacity=rows)
     car = Car(**{f: arrays[f"car.{f}"] for f in _CAR_FIELDS})
-    cases = Case(car=car, **{f: arrays[f"cases.{f}"] for f in _CASE_FIELDS})
+    fields = {f: arrays[f"cases.{f}"] for f in _CASE_FIELDS}
+    n = len(fields["start"])
+    fields["polygons"] = arrays.get("cases.polygons", np.zeros((n, 0, 4, 2), np.float32))
+    fields["polygon_mask"] = arrays.get("cases.polygon_mask", np.zeros((n, 0), bool))
+    cases = Case(car=car, **fields)
     return Demos(buffer=buffer, pose=arrays["pose"], cases=cases, first=arrays["first"], count=arrays["count"])
 
 
