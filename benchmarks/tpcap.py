@@ -4,9 +4,10 @@ Automated Parking, each trajectory checked by the TPCAP rule.
     taskset -c 0 python benchmarks/tpcap.py                        # all CaseN.csv, table + JSON
     python benchmarks/tpcap.py --cases-dir DIR --json out/tpcap.json --set time_limit_s=0
     python benchmarks/tpcap.py --perturb 3                         # also 3 perturbed starts per case
+    python benchmarks/tpcap.py --policy policies/sac_tpcap         # the learned planner beside it
 
-The cases are read from ``--cases-dir`` (default: ``/work/shared/tpcap``, else ``../shared/tpcap``
-next to the repository): every ``*.csv`` there, in case-number order
+The cases are read from ``--cases-dir`` (default: the repository's ``data/tpcap``, else
+``../shared/tpcap`` next to the repository): every ``*.csv`` there, in case-number order
 (:func:`jaxpark.tpcap.load_tpcap`; the lot is TPCAP's planning area, re-centred).
 
 Every trajectory is validated by :func:`jaxpark.tpcap.tpcap_success` (ends stopped within 0.10 m
@@ -16,13 +17,11 @@ Per case it prints and saves the planning time (``time_s``: wall, ``cpu_s``: thi
 time, steadier on a shared machine), the path length, the gear changes and the goal errors; the
 failures are listed with their reasons.
 
-Settings: ``configs/hybrid_astar.yaml`` (or ``--config``) with :data:`TPCAP_SETTINGS` on top
-(``heuristic_weight=4``; ``--set`` comes after them, so ``--set heuristic_weight=1.5`` gives the
-plain defaults back). TPCAP lots are up to 54 m x 21 m with up to 53 obstacles, several times the
-search space of a 20 m lot; a greedier search (f = g + 4 h) keeps every case within the 1 s
-budget (with the default 1.5 the largest one, Case19, needs about 9 s of CPU). The random 20 m
-lots keep the default, which gives them slightly fewer gear changes. The same settings on the
-command line: ``python -m jaxpark.plan --method hybrid_astar --set heuristic_weight=4 --cases ...``.
+Settings: ``configs/hybrid_astar.yaml`` (or ``--config``) and ``--set``, as for ``python -m
+jaxpark.plan --method hybrid_astar --cases data/tpcap/Case*.csv``. TPCAP lots are up to 54 m x
+21 m with up to 53 obstacles, several times the search space of a 20 m lot; the default greedy
+search (f = g + 4 h) keeps every case within the 1 s budget (with 1.5, the default before
+2026-12-16, the largest one, Case19, needs about 9 s of CPU: ``--set heuristic_weight=1.5``).
 
 Start-up (the Reeds-Shepp tables, built once per process and car) is done before any timing,
 by planning the case with the largest lot once (``warmup_s``); each case's ``setup_s`` is what
@@ -57,10 +56,8 @@ from jaxpark.fileio import write_json  # noqa: E402
 from jaxpark.planners import hybrid_astar  # noqa: E402
 from jaxpark.tpcap import load_tpcap, tpcap_success  # noqa: E402
 
-DEFAULT_DIRS = ("/work/shared/tpcap", os.path.join(os.path.dirname(ROOT), "shared", "tpcap"))
+DEFAULT_DIRS = (os.path.join(ROOT, "data", "tpcap"), os.path.join(os.path.dirname(ROOT), "shared", "tpcap"))
 DEFAULT_JSON = os.path.join(ROOT, "benchmarks", "results", "tpcap.json")
-#: Config overrides for the TPCAP lots, applied before ``--set`` (see the module docstring).
-TPCAP_SETTINGS = ("heuristic_weight=4.0",)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -72,12 +69,40 @@ def _parser() -> argparse.ArgumentParser:
                    help="write the results here (default: benchmarks/results/tpcap.json)")
     p.add_argument("--config", metavar="YAML", help="Hybrid A* config (default: configs/hybrid_astar.yaml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help=f"Hybrid A* config override (repeatable; after {', '.join(TPCAP_SETTINGS)})")
+                   help="Hybrid A* config override (repeatable)")
     p.add_argument("--perturb", type=int, default=0, metavar="K",
                    help="also plan K perturbed copies of each case (start +-0.3 m, +-5 deg)")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbed starts (default 0)")
+    p.add_argument("--policy", metavar="DIR", help="also drive this learned policy (e.g. policies/sac_tpcap) on every "
+                   "case, without and with the Reeds-Shepp finish, and report it beside Hybrid A*")
+    p.add_argument("--policy-seed", type=int, default=12345, help="sensor-noise seed of the policy's rollouts (default 12345)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
+
+
+def run_policy(directory: str, cases: list, seed: int) -> dict:
+    """The learned policy on every case through the one planner interface, without and with the
+    Reeds-Shepp finish: per variant the TPCAP verdicts, strict success (``check_trajectory``) and
+    the planning time per case (after the compile, which is reported apart)."""
+    from jaxpark.planners.dispatch import load_policy, policy_planner
+    from jaxpark.trajectory import check_trajectory
+    out = {}
+    for label, overrides in (("policy", []), ("policy+finish", ["finish=reeds_shepp"])):
+        policy = load_policy(directory, overrides)
+        planner = policy_planner(policy, seed=seed)
+        records = []
+        for case, traj in zip(cases, planner.plan(cases)):
+            verdict, check = tpcap_success(case, traj), check_trajectory(case, traj)
+            records.append({"name": case.name, "success": bool(verdict["success"]), "strict": bool(check.ok),
+                            "collision": not check.collision_free, "time_s": float(traj.time_s),
+                            "length_m": round(check.length_m, 3), "gear_shifts": check.gear_shifts,
+                            "goal_error_m": round(verdict["goal_error_m"], 3)})
+        times = np.array([r["time_s"] for r in records])
+        out[label] = {"overrides": overrides, "compile_s": planner.compile_s, "n": len(records),
+                      "solved": sum(r["success"] for r in records), "strict": sum(r["strict"] for r in records),
+                      "collisions": sum(r["collision"] for r in records), "median_s": float(np.median(times)),
+                      "max_s": float(times.max()), "cases": records}
+    return out
 
 
 def case_files(directory: str) -> list[str]:
@@ -175,7 +200,7 @@ def main(argv=None) -> int:
         path = args.config
         if path is None and os.path.exists(hybrid_astar.DEFAULT_CONFIG_PATH):
             path = hybrid_astar.DEFAULT_CONFIG_PATH
-        overrides = list(TPCAP_SETTINGS) + list(args.overrides)
+        overrides = list(args.overrides)
         cfg = hybrid_astar.load_hybrid_astar_config(path, overrides)
         cases = [load_tpcap(f) for f in files]
     except (ConfigError, ValueError, CaseError) as e:
@@ -217,6 +242,17 @@ def main(argv=None) -> int:
         for f in psum["failures"]:
             print(f"  FAILED {f['name']}: {'; '.join(f['problems']) or 'unknown'}")
         result["perturbed"] = {"per_case": args.perturb, "seed": args.seed, "summary": psum, "cases": perturbed_records}
+    if args.policy:
+        try:
+            learned = run_policy(args.policy, cases, args.policy_seed)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        result["learned"] = {"policy": args.policy, "seed": args.policy_seed, **learned}
+        for label, r in learned.items():
+            print(f"{label} ({args.policy}): solved {r['solved']}/{r['n']} by the TPCAP rule, {r['strict']} strict, "
+                  f"{r['collisions']} collisions; planning time median {r['median_s']:.3f} s (compile {r['compile_s']:.1f} s)")
+            print("  solved: " + (", ".join(c["name"] for c in r["cases"] if c["success"]) or "none"))
     if args.json:
         write_json(args.json, result)
         print(f"-> {args.json}")

@@ -19,7 +19,8 @@ reverse_cost: 1.5         # multiplies the length driven in reverse
 gear_switch_cost: 2.0     # added at each change between forward and reverse
 steer_cost: 0.1           # added per metre driven at full lock (scaled by |steer| / max_steer)
 steer_change_cost: 0.2    # added per full-lock change of steering between consecutive primitives
-heuristic_weight: 1.5     # f = g + weight * h; 1 = classical A*, larger = greedier and faster
+heuristic_weight: 4.0     # f = g + weight * h; 1 = classical A*, larger = greedier and faster
+                          #    (4 since 2026-12-16: every TPCAP case within 1 s; 1.5 needed 9 s on Case19)
 
 # --- Heuristic h = max(obstacle-free Reeds-Shepp length, 2-D grid Dijkstra through the obstacles).
 grid_resolution: 0.5      # m, cell size of the 2-D Dijkstra for the footprint centre

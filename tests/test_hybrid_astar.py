@@ -131,7 +131,7 @@ def test_plan_parks_sampled_lots(plans, scenario):
         assert info["gear_shifts"] == check.gear_shifts
         # Ends at the exact centred pose, at rest.
         gx, gy, gyaw = info["goal"]
-        assert math.hypot(traj.x[-1] - gx, traj.y[-1] - gy) < 1e-6 and abs(traj.yaw[-1] - gyaw) % (2 * math.pi) < 1e-6
+        assert math.hypot(traj.x[-1] - gx, traj.y[-1] - gy) < 1e-6 and abs(math.remainder(traj.yaw[-1] - gyaw, 2 * math.pi)) < 1e-6
         assert traj.v[-1] == 0.0
 
 

@@ -23,7 +23,7 @@ from jaxpark.planners.hybrid_astar.problem import Problem
 from jaxpark.tpcap import goal_pose, load_tpcap, read_tpcap, tpcap_success
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-TPCAP_DIR = next((d for d in ("/work/shared/tpcap", os.path.join(os.path.dirname(ROOT), "shared", "tpcap"))
+TPCAP_DIR = next((d for d in (os.path.join(ROOT, "data", "tpcap"), os.path.join(os.path.dirname(ROOT), "shared", "tpcap"))
                   if os.path.isdir(d)), None)
 pytestmark = pytest.mark.skipif(TPCAP_DIR is None, reason="the TPCAP case files are not here")
 CFG = ha.node_budget_config(max_expansions=6000)
@@ -162,4 +162,4 @@ def test_the_tpcap_benchmark_checks_every_case(tmp_path):
     assert [r["name"] for r in result["cases"]] == ["Case2", "Case17", "Case30"]
     assert [r["success"] for r in result["cases"]] == [True, True, False]
     assert result["summary"]["solved"] == 2 and result["summary"]["failures"][0]["name"] == "Case30"
-    assert result["config"]["heuristic_weight"] == 4.0 and result["config"]["time_limit_s"] == 0.0
+    assert result["config"]["heuristic_weight"] == 4.0 and result["config"]["time_limit_s"] == 0.0   # the defaults

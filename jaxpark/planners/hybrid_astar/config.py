@@ -49,7 +49,7 @@ class HybridAStarConfig:
     gear_switch_cost: float = 2.0       # per change between forward and reverse
     steer_cost: float = 0.1             # per metre at full lock (proportional to |steer|)
     steer_change_cost: float = 0.2      # per full-lock change of steering between primitives
-    heuristic_weight: float = 1.5       # f = g + weight * h (1: classical A*)
+    heuristic_weight: float = 4.0       # f = g + weight * h (1: classical A*)
     # Heuristic.
     grid_resolution: float = 0.5        # m, cell of the 2-D Dijkstra
     rs_table_resolution: float = 0.25   # m, x/y cell of the Reeds-Shepp lookup table
