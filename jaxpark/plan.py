@@ -82,7 +82,7 @@ def safe_name(name: str) -> str:
 def case_record(case, traj) -> dict:
     """The summary entry of one planned case: what check_trajectory says, plus planner info (and
     the TPCAP verdict for a TPCAP case)."""
-    from jaxpark.trajectory import check_trajectory
+    from jaxpark.trajectory import check_trajectory, path_quality
 
     check = check_trajectory(case, traj)
     info = {k: v for k, v in traj.info.items()}
@@ -101,7 +101,8 @@ def case_record(case, traj) -> dict:
         "max_curvature": float(check.max_curvature), "curvature_limit": float(check.curvature_limit),
         "final_position_error_m": float(check.final_position_error),
         "final_yaw_error_rad": float(check.final_yaw_error), "samples": len(traj),
-        "drive_s": float(traj.t[-1]) if len(traj) else 0.0, "problems": list(check.problems), **extra, "info": info,
+        "drive_s": float(traj.t[-1]) if len(traj) else 0.0, "max_steer_rate": path_quality(traj)["max_steer_rate"],
+        "problems": list(check.problems), **extra, "info": info,
     }
 
 
@@ -134,6 +135,7 @@ def main(argv=None) -> int:
         return _fail(f"{where}: case names collide once made file names: {names}")
     from jaxpark.fileio import WriteError, write_json
     from jaxpark.planners.dispatch import make_planner
+    from jaxpark.trajectory import quality_summary
 
     try:
         if args.method == "hybrid_astar":
@@ -173,6 +175,7 @@ def main(argv=None) -> int:
         "max_time_s": times[-1],
         "cases_file": os.path.abspath(args.cases[0]) if len(args.cases) == 1 else [os.path.abspath(f) for f in args.cases],
         "policy": os.path.abspath(args.policy) if args.policy else None, "config": planner.config,
+        "path_quality": quality_summary([{**r, "duration_s": r["drive_s"]} for r in records.values()]),
     }
     tpcap = [r["tpcap_success"] for r in records.values() if "tpcap_success" in r]
     if tpcap:
