@@ -82,14 +82,13 @@ def safe_name(name: str) -> str:
 def case_record(case, traj) -> dict:
     """The summary entry of one planned case: what check_trajectory says, plus planner info (and
     the TPCAP verdict for a TPCAP case)."""
+    from jaxpark.tpcap import is_tpcap_case, tpcap_success
     from jaxpark.trajectory import check_trajectory, path_quality
 
     check = check_trajectory(case, traj)
     info = {k: v for k, v in traj.info.items()}
     extra = {}
-    if getattr(case, "scenario", "") == "tpcap":
-        from jaxpark.tpcap import tpcap_success
-
+    if is_tpcap_case(case):
         verdict = tpcap_success(case, traj)
         extra = {"tpcap_success": bool(verdict["success"]), "goal_error_m": verdict["goal_error_m"],
                  "goal_error_deg": verdict["goal_error_deg"], "tpcap_problems": list(verdict["problems"]),

@@ -170,7 +170,8 @@ def style_of(case: Case, style: str = "auto") -> str:
     if style not in STYLES:
         raise ValueError(f"style must be one of {', '.join(STYLES)}, got {style!r}")
     if style == "auto":
-        return "tpcap" if case.scenario == "tpcap" else "lot"
+        from jaxpark.tpcap import is_tpcap_case
+        return "tpcap" if is_tpcap_case(case) else "lot"
     return style
 
 

@@ -135,6 +135,19 @@ def load_tpcap(path: str | os.PathLike, max_vertices: int = MAX_VERTICES) -> Cas
     return case
 
 
+def is_tpcap_case(case: Case) -> bool:
+    """Whether ``case`` is a TPCAP benchmark case, judged by :func:`tpcap_success`: scenario
+    ``"tpcap"`` and a spot that is the car's footprint grown by :data:`SPOT_GROWTH` (a goal pose,
+    as :func:`load_tpcap` makes it; also after a round trip through a JSON case file). Random
+    ``tpcap`` lots (:mod:`jaxpark.scenarios`) have a marked bay or gap instead and are judged by
+    the simulator's strict rule."""
+    if getattr(case, "scenario", "") != SCENARIO:
+        return False
+    spot, car = np.asarray(case.spot, np.float64), case.car
+    return bool(abs(spot[3] - float(car.length) - 2 * SPOT_GROWTH) < 1e-3
+                and abs(spot[4] - float(car.width) - 2 * SPOT_GROWTH) < 1e-3)
+
+
 def goal_pose(case: Case) -> np.ndarray:
     """``f64[3]``: the rear-axle goal pose ``(x, y, yaw)`` of a TPCAP case in the case's frame
     (the car centred in the spot on its heading)."""

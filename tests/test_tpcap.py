@@ -141,3 +141,17 @@ def test_shifted_trajectory_is_in_the_files_frame():
     back = traj.shifted(case.origin)
     assert back.x[0] == pytest.approx(row[0], abs=1e-4) and back.y[0] == pytest.approx(row[1], abs=1e-4)
     assert abs(back.x[0]) > 1e9
+
+
+def test_tpcap_cases_are_told_from_random_tpcap_lots(tmp_path):
+    """The TPCAP rule judges a case whose spot is the goal footprint grown by 0.10 m, also after
+    a JSON round trip; a random ``tpcap`` lot (a marked bay or gap) is judged by the strict rule."""
+    from jaxpark.cases import save_cases
+    from jaxpark.scenarios import sample_cases
+    case = load_cases(CASES[0])[0]
+    assert tpcap.is_tpcap_case(case)
+    save_cases(tmp_path / "c.json", [case])
+    assert tpcap.is_tpcap_case(load_cases(tmp_path / "c.json")[0])
+    lot = sample_cases("tpcap", 1, seed=0, car=case.car, lot=(28.0, 28.0))[0]
+    assert lot.scenario == "tpcap" and not tpcap.is_tpcap_case(lot)
+    assert not tpcap.is_tpcap_case(case.replace(scenario="perpendicular"))
