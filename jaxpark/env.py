@@ -123,8 +123,6 @@ class EnvConfig:
     max_steps: int = 1000                # steps of dt before an episode is truncated
     max_obstacles: int = 0               # static obstacle slots; 0: the scenario's own capacity
     max_moving: int = 0                  # moving obstacle slots; 0: the scenario's own capacity
-    max_polygons: int = 0                # static polygon slots; 0: the scenario's own capacity
-    max_vertices: int = 0                # vertex slots per polygon; 0: the scenario's own capacity
     lot_bank: int = 0                    # > 0: auto-reset draws from this many pre-sampled lots
     lot_bank_seed: int = 0               # key of the lot bank's lots
     # Sensors.
@@ -256,11 +254,11 @@ def make_params(config: EnvConfig) -> EnvParams:
     if config.shield and scan_rays % shield_scan:
         raise ValueError(f"env config: the shield checks every k-th of the {scan_rays} LiDAR rays, so lidar_rays "
                          f"({config.lidar_rays}) must be a multiple of shield_rays ({config.shield_rays})")
-    for key in ("max_obstacles", "max_moving", "max_polygons", "max_vertices"):
+    for key in ("max_obstacles", "max_moving"):
         if getattr(config, key) < 0:
             raise ValueError(f"env config {key} must be >= 0, got {getattr(config, key)}")
-    own_static, own_moving, *own_polygons = scenarios.CAPACITY[config.scenario]
-    own_polygons, own_vertices = own_polygons or (0, 4)
+    # The scenario's polygon slots (a case with more gets more in reset_to): (0, 4) without any.
+    own_static, own_moving, own_polygons, own_vertices = (*scenarios.CAPACITY[config.scenario], 0, 4)[:4]
     f = lambda v: jnp.asarray(v, jnp.float32)
     params = EnvParams(
         car=car_preset(config.car), lot=f([config.lot_width, config.lot_height]), dt=f(config.dt),
@@ -273,7 +271,7 @@ def make_params(config: EnvConfig) -> EnvParams:
         reward=RewardWeights(**{k: f(v) for k, v in dataclasses.asdict(config.reward).items()}),
         scenario=config.scenario, n_rays=config.n_rays, grid_size=config.grid_size,
         max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving),
-        max_polygons=max(config.max_polygons, own_polygons), max_vertices=max(config.max_vertices, own_vertices),
+        max_polygons=own_polygons, max_vertices=own_vertices,
         shield=bool(config.shield), scan_rays=scan_rays, shield_scan=shield_scan,
         lidar_reduce=config.lidar_reduce, rs_shaping=config.reward.rs_progress != 0.0,
         track_moving=config.track_moving, shield_substitute=config.shield_substitute,

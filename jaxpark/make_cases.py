@@ -7,7 +7,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 
@@ -17,6 +16,9 @@ from jaxpark.fileio import WriteError
 from jaxpark.scenarios import ALL_SCENARIOS, sample_cases
 from jaxpark.vehicle import CAR_PRESETS, car_preset
 
+#: m, the lot of configs/sac_tpcap.yaml.
+TPCAP_LOT = (28.0, 28.0)
+
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m jaxpark.make_cases", description=__doc__,
@@ -25,16 +27,12 @@ def main(argv=None) -> int:
     parser.add_argument("-n", "--num", type=int, default=100, help="number of lots (default 100)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--car", default="default", choices=sorted(CAR_PRESETS))
-    parser.add_argument("--lot", type=float, nargs=2, metavar=("WIDTH", "HEIGHT"), default=None,
-                        help="lot size in m (default 20 20; 28 28 for tpcap, as configs/sac_tpcap.yaml)")
     parser.add_argument("--no-moving", action="store_true", help="drop moving obstacles (static planners)")
     parser.add_argument("--out", required=True, help="output JSON file")
     args = parser.parse_args(argv)
     if args.num < 1:
         parser.error("-n must be at least 1")
-    lot = tuple(args.lot) if args.lot else ((28.0, 28.0) if args.scenario == "tpcap" else (20.0, 20.0))
-    if not all(math.isfinite(v) and v > 0 for v in lot):
-        parser.error(f"--lot needs two positive sizes in m, got {args.lot}")
+    lot = TPCAP_LOT if args.scenario == "tpcap" else (20.0, 20.0)   # the lots the shipped configs train on
     cases = sample_cases(args.scenario, args.num, seed=args.seed, car=car_preset(args.car), lot=lot)
     if args.no_moving:
         cases = [c.replace(moving_mask=c.moving_mask & False) for c in cases]
