@@ -40,7 +40,6 @@ import argparse
 import glob
 import math
 import os
-import platform
 import re
 import sys
 import time
@@ -49,12 +48,14 @@ import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from jaxpark.cases import CaseError, case_problems  # noqa: E402
 from jaxpark.config import ConfigError, to_dict  # noqa: E402
 from jaxpark.fileio import write_json  # noqa: E402
 from jaxpark.planners import hybrid_astar  # noqa: E402
 from jaxpark.tpcap import load_tpcap, tpcap_success  # noqa: E402
+from plan_time import machine  # noqa: E402
 
 DEFAULT_DIRS = (os.path.join(ROOT, "data", "tpcap"), os.path.join(os.path.dirname(ROOT), "shared", "tpcap"))
 DEFAULT_JSON = os.path.join(ROOT, "benchmarks", "results", "tpcap.json")
@@ -169,18 +170,12 @@ def table(records: list[dict]) -> str:
 
 
 def _machine() -> dict:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
+    """:func:`plan_time.machine` (CPU, cores, JAX, Python) plus the cores this process may use."""
     try:
         affinity = sorted(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         affinity = None
-    return {"cpu": cpu, "cores": os.cpu_count(), "affinity": affinity, "python": platform.python_version(),
-            "platform": platform.platform()}
+    return {**machine(), "affinity": affinity}
 
 
 def main(argv=None) -> int:

@@ -127,9 +127,10 @@ def load_tpcap(path: str | os.PathLike, max_vertices: int = MAX_VERTICES) -> Cas
         moving=np.zeros((MAX_MOVING, 7), np.float32), moving_mask=np.zeros(MAX_MOVING, bool),
         polygons=polys, polygon_mask=polygon_mask, name=name, scenario=SCENARIO, origin=origin)
     goal_case = case.replace(spot=np.asarray(spot[:3] + [float(car.length), float(car.width)], np.float32))
-    problems = [(f, m) for f, m in case_problems(goal_case) if f == "start"]
+    found = case_problems(goal_case)
+    problems = [(f, m) for f, m in found if f == "start"]
     problems += [("goal", m.replace("the spot is not free: it", "the car at the goal pose"))
-                 for f, m in case_problems(goal_case) if f == "spot" and "fit" not in m]
+                 for f, m in found if f == "spot" and "fit" not in m]
     if problems:
         _fail(path, name, *problems[0])
     return case
