@@ -340,10 +340,8 @@ def in_collision(car: Car, vehicle: VehicleState, case: Case, moving):
     """True when the footprint leaves the lot or overlaps a static box or polygon or a moving box."""
     foot = car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
     hit = geometry.box_outside_lot(foot, case.lot[0], case.lot[1])
-    hit |= jnp.any(geometry.boxes_overlap(foot, case.obstacles) & case.obstacle_mask)
+    hit |= geometry.overlaps_static(foot, *case.static_obstacles())
     hit |= jnp.any(geometry.boxes_overlap(foot, moving[:, :5]) & case.moving_mask)
-    if case.polygons.shape[-3]:
-        hit |= jnp.any(geometry.box_polygon_overlap(foot, case.polygons) & case.polygon_mask)
     return hit
 
 

@@ -69,11 +69,9 @@ def parked_pose(car, spot):
 
 def _static_clear(case, feet, mask):
     """``bool[...]``: no footprint ``[..., n, 5]`` of the ``mask``-ed samples leaves the lot or
-    overlaps a static box."""
+    overlaps a static box or polygon."""
     wall = geometry.box_outside_lot(feet, case.lot[0], case.lot[1])
-    hit = jnp.any(geometry.boxes_overlap(feet[..., None, :], case.obstacles) & case.obstacle_mask, axis=-1)
-    if case.polygons.shape[-3]:
-        hit |= jnp.any(geometry.box_polygon_overlap(feet[..., None, :], case.polygons) & case.polygon_mask, axis=-1)
+    hit = geometry.overlaps_static(feet, *case.static_obstacles())
     return ~jnp.any((wall | hit) & mask, axis=-1)
 
 

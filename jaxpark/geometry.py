@@ -234,6 +234,19 @@ def drop_repeated_vertices(points, tolerance: float = 1e-9) -> np.ndarray:
     return pts[keep] if keep.any() else pts[:1]
 
 
+def overlaps_static(box, boxes, box_mask, polygons, polygon_mask):
+    """True where boxes ``f32[..., 5]`` strictly overlap any of the masked static boxes
+    ``f32[N, 5]`` (``box_mask: bool[N]``) or polygons ``f32[P, V, 2]`` (``polygon_mask: bool[P]``):
+    the one static-obstacle test of the simulator, the finish, the curriculum and the trajectory
+    check (``*case.static_obstacles()`` gives the four arrays). With no polygon slots (``P = 0``)
+    only the boxes are tested."""
+    xp = array_module(box, boxes, polygons)
+    hit = xp.any(boxes_overlap(box[..., None, :], boxes) & box_mask, axis=-1)
+    if polygons.shape[-3]:
+        hit = hit | xp.any(box_polygon_overlap(box[..., None, :], polygons) & polygon_mask, axis=-1)
+    return hit
+
+
 def polygon_is_simple(points) -> bool:
     """Whether the closed polygon through ``points`` (``[n, 2]``, NumPy) has positive area and no
     two non-adjacent edges that touch or cross (adjacent ones may only share their vertex)."""

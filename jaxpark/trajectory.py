@@ -276,10 +276,7 @@ def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed:
     feet = car.footprint(xs, ys, yaws)
     lot = np.asarray(case.lot)
     wall = np.asarray(geometry.box_outside_lot(feet, lot[0], lot[1]))
-    static = np.any(geometry.boxes_overlap(feet[:, None], case.obstacles[None]) & case.obstacle_mask, axis=1)
-    if bool(np.any(case.polygon_mask)):
-        polygons = np.asarray(case.polygons, np.float64)[np.asarray(case.polygon_mask)]
-        static = static | np.any(geometry.box_polygon_overlap(feet[:, None], polygons[None]), axis=1)
+    static = np.asarray(geometry.overlaps_static(feet, *case.static_obstacles()))
     hits = wall | static
     if bool(np.any(case.moving_mask)) and dt > 0:
         track = moving_obstacle_track(case, n, dt, np.stack([traj.x, traj.y, traj.yaw], axis=1))

@@ -52,9 +52,7 @@ def walk_start(case, key, distance, n_segments: int = 4, n_sub: int = 6, n_candi
             new = jnp.stack([x + d * jnp.cos(mid), y + d * jnp.sin(mid), geometry.wrap_angle(yaw + d * kappa)])
             foot = car.footprint(new[0], new[1], new[2]).at[3:5].add(2.0 * margin)
             hit = geometry.box_outside_lot(foot, case.lot[0], case.lot[1])
-            hit |= jnp.any(geometry.boxes_overlap(foot, case.obstacles) & case.obstacle_mask)
-            if case.polygons.shape[-3]:
-                hit |= jnp.any(geometry.box_polygon_overlap(foot, case.polygons) & case.polygon_mask)
+            hit |= geometry.overlaps_static(foot, *case.static_obstacles())
             return jnp.where(hit, pose, new), None
 
         pose, _ = jax.lax.scan(body, parked, (ds, ks))
