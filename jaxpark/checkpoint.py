@@ -136,7 +136,8 @@ def list_steps(directory: str | os.PathLike) -> list[int]:
 
 class Checkpointer:
     """Checkpoints of a pytree under ``directory``: one folder per step, the last ``keep`` kept
-    (``read_only``: only to look, nothing created or removed; do not save or restore_latest).
+    (``read_only``: only to look, nothing created or removed: no save, and ``restore_latest``
+    moves nothing aside; the other processes of a multi-process run read the checkpoints so).
 
     ``save(step, state, record=None)`` writes a whole checkpoint or raises :class:`CheckpointError`;
     ``restore(like, step=None)`` verifies and restores one; ``restore_latest(like)`` falls back
@@ -147,6 +148,7 @@ class Checkpointer:
     def __init__(self, directory: str | os.PathLike, keep: int = 2, read_only: bool = False):
         self.directory = os.path.abspath(os.fspath(directory))
         self.keep = max(1, int(keep))
+        self.read_only = bool(read_only)
         if read_only:    # to look at a run's checkpoints (verify, restore) without touching anything
             return
         try:
@@ -325,7 +327,7 @@ class Checkpointer:
                 if e.kind == "mismatch":
                     raise
                 moved = None
-                if e.kind == "damaged":
+                if e.kind == "damaged" and not self.read_only:
                     aside = self.path(step) + CORRUPT_SUFFIX
                     try:
                         shutil.rmtree(aside, ignore_errors=True)

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxpark import sharding
 from jaxpark.cases import Case, common_capacity, pad_case, stack_cases
 from jaxpark.env import EnvParams, State, advance, observe_state, reset_env, reset_to
 from jaxpark.finish import plan_finish
@@ -171,12 +172,14 @@ def summarize(final: State, ret) -> dict:
             "collision_rate": f(info["collision"]), "return": f(ret), "mean_steps": f(info["steps"])}
 
 
-def evaluate_fresh(params: EnvParams, policy: Callable, repeat: int, n_episodes: int) -> Callable:
+def evaluate_fresh(params: EnvParams, policy: Callable, repeat: int, n_episodes: int, mesh=None) -> Callable:
     """A jitted ``(policy_params, key) -> metrics`` (:func:`summarize`): the deterministic
     ``policy(policy_params, obs)`` on ``n_episodes`` fresh lots (``reset_env`` of
-    ``split(key, n_episodes)``, the scenario's own starts), each run to its end."""
+    ``split(key, n_episodes)``, the scenario's own starts), each run to its end; the lots split
+    over ``mesh`` when one is given (:mod:`jaxpark.sharding`)."""
     def evaluate(policy_params, key):
         states = jax.vmap(reset_env, in_axes=(0, None))(jax.random.split(key, n_episodes), params)
+        states = sharding.constrain_lots(states, mesh)
         act = lambda s: policy(policy_params, s.obs)
         episodes = jax.vmap(lambda s: run_episode(params, act, s, repeat))(states)
         return summarize(episodes.final, episodes.ret)
@@ -238,29 +241,35 @@ def case_keys(seed: int, n: int):
 
 
 def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], action_repeat: int = 1, seed: int = 0,
-                  batch: int = 256, timing: dict | None = None) -> Iterator[tuple[int, Case, dict]]:
+                  batch: int = 256, timing: dict | None = None, mesh=None) -> Iterator[tuple[int, Case, dict]]:
     """Yields ``(index, case, rows)`` for every case: ``rows`` is the case's :func:`make_rollout`
     output (NumPy) plus ``time_s`` (the warm wall time of its batch, divided among its cases),
     with the key of :func:`case_keys`. Cases run ``batch`` at a time in one vmapped call (the
-    last batch padded, so one shape compiles; ``batch=1`` times every case on its own). With
-    ``timing`` the first batch runs twice and ``timing`` receives ``compile_s`` and ``run_s``
-    (warm seconds in all)."""
+    last batch padded, so one shape compiles; ``batch=1`` times every case on its own), split
+    over the devices of ``mesh`` (default: all local ones, :func:`jaxpark.sharding.local_mesh`;
+    a batch is padded to a multiple of their number). With ``timing`` the first batch runs twice
+    and ``timing`` receives ``compile_s`` and ``run_s`` (warm seconds in all)."""
     if batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
     cases = list(cases)
     if not cases:
         return
+    mesh = sharding.local_mesh() if mesh is None else mesh
+    if min(batch, len(cases)) < sharding.mesh_size(mesh):     # fewer cases than devices: one device
+        mesh = sharding.single_device_mesh(mesh)
     capacity = common_capacity(cases)
     padded = [pad_case(c.strip(), *capacity) for c in cases]   # one shape compiles, whatever the batch
     runner = jax.jit(jax.vmap(make_rollout(params, policy, action_repeat=action_repeat)))
     keys = case_keys(seed, len(cases))
-    size = min(batch, len(cases))
+    n_dev = sharding.mesh_size(mesh)
+    size = -(-min(batch, len(cases)) // n_dev) * n_dev
     compile_s, run_s = 0.0, 0.0
     for lo in range(0, len(cases), size):
         chunk = cases[lo:lo + size]
         pad = size - len(chunk)          # the padded rows' results are dropped
         stacked = stack_cases(padded[lo:lo + size] + [padded[lo + len(chunk) - 1]] * pad)
         chunk_keys = keys[np.asarray(list(range(lo, lo + len(chunk))) + [lo] * pad)]
+        stacked, chunk_keys = sharding.put_lots((stacked, chunk_keys), mesh)
         t = time.perf_counter()
         rows = jax.block_until_ready(runner(stacked, chunk_keys))
         if lo == 0:

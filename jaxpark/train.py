@@ -61,8 +61,9 @@ EXIT_BAD_INPUT = 2
 EXIT_NON_FINITE = 3
 EXIT_CANNOT_SAVE = 4
 EXIT_INTERRUPTED = 130
-#: Config keys a ``--resume`` may change: where the run stops (it does not change a step of training).
-SAFE_RESUME_KEYS = ("total_steps",)
+#: Config keys a ``--resume`` may change: where the run stops, and how many devices it is split
+#: over (neither changes a step of training, up to the order of float sums across devices).
+SAFE_RESUME_KEYS = ("total_steps", "devices")
 #: Checkpoints in a row that may fail to save before the run stops.
 MAX_FAILED_SAVES = 3
 
@@ -86,6 +87,13 @@ def _parser():
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its newest checkpoint that restores")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (log lines instead)")
+    g = p.add_argument_group("several processes (jax.distributed; see README 'Many devices')")
+    g.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                   help="address of process 0's coordinator (default: $JAX_COORDINATOR_ADDRESS; none: one process)")
+    g.add_argument("--num-processes", type=int, default=None, metavar="N",
+                   help="processes in the run (default: $JAX_NUM_PROCESSES)")
+    g.add_argument("--process-id", type=int, default=None, metavar="I",
+                   help="this process, 0 ... N-1; process 0 writes the run's files (default: $JAX_PROCESS_ID)")
     return p
 
 
@@ -132,6 +140,7 @@ class Run:
     last_good: int | None = None      # step of the newest checkpoint known to be whole
     failed_saves: list = dataclasses.field(default_factory=list)   # steps whose save failed, in a row
     demos_saved: bool = False
+    main: bool = True             # this process writes the files (process 0 of a multi-process run)
     t0: float = dataclasses.field(default_factory=time.perf_counter)
 
     def path(self, *names) -> str:
@@ -280,11 +289,12 @@ def open_run(args, cfg, out: str) -> Run:
         os.makedirs(out, exist_ok=True)
     except OSError as e:
         raise Refused(f"cannot create the output directory {out}: {e.strerror or e}") from None
-    run = Run(cfg=cfg, out=out)
+    run = Run(cfg=cfg, out=out, main=_is_main())
     try:
-        run.ckpt = Checkpointer(run.path("checkpoints"), cfg.keep_checkpoints)
-        _remove_stale_temporaries(out)
-        write_text(run.path("config.yaml"), yaml.safe_dump(json.loads(json.dumps(to_dict(cfg))), sort_keys=False))
+        run.ckpt = Checkpointer(run.path("checkpoints"), cfg.keep_checkpoints, read_only=not run.main)
+        if run.main:
+            _remove_stale_temporaries(out)
+            write_text(run.path("config.yaml"), yaml.safe_dump(json.loads(json.dumps(to_dict(cfg))), sort_keys=False))
     except (CheckpointError, WriteError) as e:
         raise Refused(str(e)) from None
     return run
@@ -330,6 +340,8 @@ def prepare_demos(run: Run, resume: bool, no_progress: bool):
         bar.close()
     print("demonstrations: " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
                                          for k, v in stats.items()), flush=True)
+    if not run.main:
+        return demos
     try:
         dm.save_demos(path, demos, binding)
         write_json(run.path("demos.json"), stats)
@@ -360,6 +372,8 @@ def write_metrics(run: Run) -> None:
     """Rewrites ``metrics.jsonl`` whole from the rows in memory (a warning when it cannot)."""
     from jaxpark.fileio import WriteError, write_text
 
+    if not run.main:
+        return
     try:
         write_text(run.path("metrics.jsonl"), "".join(json.dumps(r) + "\n" for r in run.rows))
     except WriteError as e:
@@ -386,6 +400,11 @@ def init_or_resume(run: Run, key, demos, resume: bool):
             ts, step, record = run.ckpt.restore_latest(like, skipped)
         except CheckpointError as e:
             raise Refused(f"--resume: {e}; resume with the config that made it") from None
+        from jaxpark.sharding import agree_value
+
+        if agree_value(-1 if step is None else step) != (-1 if step is None else step):
+            raise Refused(f"--resume: process 0 restored another checkpoint than this process ({step}); "
+                          f"every process must see the same {run.ckpt.directory}")
         if ts is not None:
             run.last_good = step
             run.wall_offset = float(record.get("wall_s", 0.0))
@@ -418,7 +437,9 @@ def export(run: Run, ts, name: str = "policy", params=None, config=None, **extra
     from jaxpark.checkpoint import export_policy
     from jaxpark.config import to_dict
 
-    params = run.trainer.algo.export(ts.agent) if params is None else params
+    from jaxpark.sharding import to_host
+
+    params = to_host(run.trainer.algo.export(ts.agent) if params is None else params)
     return export_policy(run.path(name), run.cfg.algo, to_dict(config or run.cfg), params,
                          {"step": int(ts.step), "wall_s": round(run.wall(), 1), **extra})
 
@@ -451,6 +472,8 @@ def evaluate(run: Run, ts, metrics: dict, eval_key) -> dict:
            "train_generator_success": stats["gen_success"] / max(stats["gen_episodes"], 1.0)}
     run.rows.append(row)
     write_metrics(run)
+    if not run.main:
+        return row
     try:
         plot_learning_curves([run.path("metrics.jsonl")], run.path("learning_curve.png"), labels=[run.cfg.algo])
     except WriteError as e:
@@ -466,17 +489,24 @@ def evaluate(run: Run, ts, metrics: dict, eval_key) -> dict:
 
 def save(run: Run, ts) -> bool:
     """Checkpoints ``ts`` (with the wall clock and the metrics so far); False, after a warning,
-    when the save failed (the previous checkpoints stay as they were)."""
+    when the save failed (the previous checkpoints stay as they were). Every process takes part
+    (the lots are gathered from all of them), process 0 writes, and all learn whether it could."""
     from jaxpark.checkpoint import CheckpointError
+    from jaxpark.sharding import agree, to_host
 
     step = int(ts.step)
     if run.last_good == step:    # the final save may fall on a checkpoint_every step
         return True
-    try:
-        run.ckpt.save(step, ts, {"wall_s": run.wall(), "metrics": [r for r in run.rows if r["step"] <= step]})
-    except CheckpointError as e:
+    host = to_host(ts)
+    ok = True
+    if run.main:
+        try:
+            run.ckpt.save(step, host, {"wall_s": run.wall(), "metrics": [r for r in run.rows if r["step"] <= step]})
+        except CheckpointError as e:
+            ok = False
+            _warn(f"{e}; training goes on ({run.last_good_text()}), the next checkpoint tries again")
+    if not agree(ok):
         run.failed_saves.append(step)
-        _warn(f"{e}; training goes on ({run.last_good_text()}), the next checkpoint tries again")
         return False
     run.last_good = step
     run.failed_saves = []
@@ -495,7 +525,7 @@ def train_loop(run: Run, ts, no_progress: bool):
     eval_key = jax.random.PRNGKey(cfg.seed + 1_000_003)
     last_eval, last_ckpt = int(ts.step) // cfg.eval_every, int(ts.step) // cfg.checkpoint_every
     bar = tqdm(total=cfg.total_steps, initial=min(int(ts.step), cfg.total_steps), unit="step", unit_scale=True,
-               dynamic_ncols=True, disable=no_progress, desc=f"{cfg.algo}/{cfg.env.scenario}")
+               dynamic_ncols=True, disable=no_progress or not run.main, desc=f"{cfg.algo}/{cfg.env.scenario}")
     prev = {k: float(v) for k, v in ts.stats.items()}
     metrics: dict = {}
     try:
@@ -550,6 +580,8 @@ def finish(run: Run, ts, interrupted: bool) -> int:
 
     run.stop.phase = "saving"
     saved = save(run, ts)
+    if not run.main:
+        return 0 if saved else EXIT_CANNOT_SAVE
     try:
         path = export(run, ts)
         for name, params in run.trainer.algo.variants(ts.agent).items():
@@ -566,21 +598,57 @@ def finish(run: Run, ts, interrupted: bool) -> int:
     return 0
 
 
+def _is_main() -> bool:
+    import jax
+
+    return jax.process_index() == 0
+
+
+def start_processes(args) -> None:
+    """``jax.distributed.initialize`` when a coordinator is named (``--coordinator`` or
+    ``$JAX_COORDINATOR_ADDRESS``); before any JAX computation. :class:`Refused` on bad settings."""
+    from jaxpark import sharding
+
+    try:
+        settings = sharding.distributed_settings(args.coordinator, args.num_processes, args.process_id)
+    except ValueError as e:
+        raise Refused(str(e)) from None
+    if settings is None:
+        return
+    try:
+        sharding.initialize_distributed(settings)
+    except Exception as e:  # noqa: BLE001 - the coordination service raises several types
+        raise Refused(f"cannot join the run at {settings['coordinator_address']} as process "
+                      f"{settings['process_id']} of {settings['num_processes']}: {str(e).splitlines()[0][:200]}") from None
+
+
 def _run(args, stop: _Stop) -> int:
+    stop.phase = "starting the processes"
+    start_processes(args)
     stop.phase = "reading the config"
     cfg, where, out = resolve_config(args)
     check_config(cfg, where)
     stop.check()
+
+    from jaxpark import sharding
+    from jaxpark.agents.trainer import make_trainer, training_mesh
+
+    try:
+        mesh = training_mesh(cfg)
+    except ValueError as e:
+        raise Refused(f"{where}: {e}") from None
     run = open_run(args, cfg, out)
     run.stop = stop
     _current["run"] = run
+    if not run.main:      # process 0 speaks for the run; the others keep only their warnings and errors
+        sys.stdout = open(os.devnull, "w")
+    print(f"devices: {sharding.describe(mesh)}; {cfg.num_envs} lots and batches of {cfg.batch_size} rows "
+          f"split over them", flush=True)
 
     import jax
 
-    from jaxpark.agents.trainer import make_trainer
-
     stop.phase = "building the trainer"
-    run.trainer = make_trainer(cfg)
+    run.trainer = make_trainer(cfg, mesh=mesh)
     stop.check()
     demos = prepare_demos(run, args.resume, args.no_progress)
     stop.check()
@@ -641,6 +709,9 @@ def main(argv=None) -> int:
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
         _current.clear()
+        if sys.stdout is not sys.__stdout__ and getattr(sys.stdout, "name", "") == os.devnull:
+            sys.stdout.close()
+            sys.stdout = sys.__stdout__
 
 
 if __name__ == "__main__":

@@ -60,9 +60,11 @@ def test_config_equals_its_recipe_before_the_groups(name):
     new = _flat(json.loads(json.dumps(to_dict(load_config(TrainConfig, os.path.join(ROOT, "configs", f"{name}.yaml"))))))
     moved = {_new_key(old["algo"], k): v for k, v in old.items() if _new_key(old["algo"], k) is not None}
     assert {k: new.get(k, "<missing>") for k in moved} == moved
-    # The new keys: the planner's node budget, and the Reeds-Shepp finish (off: "none").
+    # The new keys: the planner's node budget, the Reeds-Shepp finish (off: "none"), and the
+    # devices the run is split over (all: the same run on any number of them).
     assert set(new) - set(moved) == {"demos.max_expansions", "env.finish", "env.finish_reach", "env.finish_margin",
-                                     "env.finish_candidates"}
+                                     "env.finish_candidates", "devices"}
+    assert new["devices"] == 0
     assert new["env.finish"] == "none"
 
 

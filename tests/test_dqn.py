@@ -187,7 +187,7 @@ def test_tiny_train_run_compiles_once_and_exports(tmp_path):
     ts = trainer.init(jax.random.PRNGKey(0))
     ts, m1 = trainer.train_chunk(ts, trainer.iters_per_chunk)
     ts, m2 = trainer.train_chunk(ts, trainer.iters_per_chunk)
-    assert trainer.train_chunk._cache_size() == 1
+    assert trainer.train_chunk.jitted._cache_size() == 1
     assert int(ts.step) == 32
     # learning from env step 8: iterations at steps 8, 12, ..., 28 -> 6 x 2 gradient steps
     assert int(ts.agent.grad_steps) == 12

@@ -132,6 +132,8 @@ class TrainConfig:
     eval_episodes: int = 64             # fresh lots per evaluation
     checkpoint_every: int = 131_072     # env steps between checkpoints
     keep_checkpoints: int = 2           # checkpoints kept (the newest)
+    devices: int = 0                    # devices per process the lots and batches are split over
+                                        # (0: all that divide num_envs, batch_size and eval_episodes)
     env: EnvConfig = EnvConfig()        # the environment (jaxpark.env.EnvConfig)
     demos: DemoConfig = DemoConfig()    # Hybrid A* demonstrations
     curriculum: CurriculumConfig = CurriculumConfig()  # reverse curriculum of start poses
@@ -186,6 +188,7 @@ def train_config_problems(config: TrainConfig) -> list[str]:
     need(config.grad_clip > 0, "grad_clip", "> 0", config.grad_clip)
     need(len(config.hidden) >= 1 and all(h >= 1 for h in config.hidden), "hidden",
          "a non-empty list of layer sizes >= 1", list(config.hidden))
+    need(config.devices >= 0, "devices", ">= 0 (0: all local devices)", config.devices)
     need(config.obs_dtype in OBS_DTYPES, "obs_dtype", f"one of {', '.join(OBS_DTYPES)}", config.obs_dtype)
     if config.n_step > 1 and config.num_envs >= 1 and config.buffer_size % config.num_envs:
         bad.append(f"buffer_size ({config.buffer_size}) must be a multiple of num_envs ({config.num_envs}) "

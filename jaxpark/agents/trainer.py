@@ -19,6 +19,12 @@ pieces a command line drives chunk by chunk (progress, evaluation, checkpoints);
 :func:`make_train` gives the whole run as one pure function (``jax.vmap`` over keys trains
 several seeds at once). Evaluation is :func:`jaxpark.decisions.evaluate_fresh`: the exported
 deterministic policy on fresh lots, through the same decision loop.
+
+Devices: a trainer runs on the mesh of :func:`training_mesh` (``config.devices`` per process,
+:mod:`jaxpark.sharding`). The lots and their episode counters are split over the devices, each
+batch of gradient steps is split along its rows, everything else (agent, buffer, demonstrations)
+is replicated; ``jax.jit`` partitions the one program, so the gradients are averaged across
+devices and a run is the same run, up to float summation order, on any number of them.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxpark import sharding
 from jaxpark.agents import curriculum
 from jaxpark.agents import replay as rb
 from jaxpark.agents.config import TrainConfig, check_train_config, steps_per_iteration
@@ -64,11 +71,52 @@ class Trainer(NamedTuple):
     config: TrainConfig
     algo: Algorithm
     params: EnvParams
-    init: Callable           # (key, demos=None) -> TrainingState
+    init: Callable           # (key, demos=None) -> TrainingState, placed on the mesh
     train_chunk: Callable    # (TrainingState, n_iters static) -> (TrainingState, metrics)
     evaluate: Callable       # (export_params, key) -> dict of eval metrics
     pretrain: Callable       # (TrainingState, n_steps static) -> (TrainingState, metrics)
     iters_per_chunk: int
+    mesh: Any = None         # the jax.sharding.Mesh the run is split over
+    place: Callable = lambda ts: ts    # a TrainingState (a restored checkpoint's) -> placed on the mesh
+
+
+# ---------------------------------------------------------------------------------------------
+# Devices.
+
+def training_mesh(config: TrainConfig):
+    """The mesh a run of ``config`` is split over: ``config.devices`` devices per process, or with
+    0 the most local devices (at most all) whose total over the processes divides ``num_envs``,
+    ``batch_size`` and ``eval_episodes``. ``ValueError`` names the key a count does not divide."""
+    import jax
+
+    procs = jax.process_count()
+    split = {"num_envs": config.num_envs, "batch_size": config.batch_size, "eval_episodes": config.eval_episodes}
+    if config.devices:
+        mesh = sharding.make_mesh(config.devices)
+        bad = [f"{k} ({v})" for k, v in split.items() if not sharding.divides(v, mesh)]
+        if bad:
+            raise ValueError(f"devices: {', '.join(bad)} must be a multiple of the {sharding.mesh_size(mesh)} "
+                             f"devices the lots are split over")
+        return mesh
+    fits = [n for n in range(1, jax.local_device_count() + 1) if all(v % (n * procs) == 0 for v in split.values())]
+    if not fits:
+        raise ValueError(f"num_envs, batch_size and eval_episodes ({', '.join(map(str, split.values()))}) must be "
+                         f"multiples of the {procs} processes")
+    return sharding.make_mesh(fits[-1])
+
+
+def state_shardings(ts: TrainingState, mesh):
+    """The placement of a :class:`TrainingState` (a pytree of shardings): the lots and their
+    episode counters split over ``mesh``, the rest replicated."""
+    return sharding.replicated_shardings(ts, mesh).replace(
+        env_states=sharding.lots_shardings(ts.env_states, mesh),
+        episode_return=sharding.lots_shardings(ts.episode_return, mesh),
+        episode_tag=sharding.lots_shardings(ts.episode_tag, mesh))
+
+
+def constrain_state(ts: TrainingState, mesh) -> TrainingState:
+    """Inside ``jax.jit``: keeps ``ts`` in its :func:`state_shardings` (a no-op without a mesh)."""
+    return ts if mesh is None else jax.lax.with_sharding_constraint(ts, state_shardings(ts, mesh))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -157,8 +205,9 @@ def _updates(config: TrainConfig, algo: Algorithm, agent, batches, key):
     return agent, jax.tree_util.tree_map(jnp.mean, metrics)
 
 
-def iteration(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: TrainingState):
-    """One collection step on all lots plus ``updates_per_step`` gradient steps (from ``learning_starts`` on)."""
+def iteration(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: TrainingState, mesh=None):
+    """One collection step on all lots plus ``updates_per_step`` gradient steps (from
+    ``learning_starts`` on); with a ``mesh``, each batch is split along its rows."""
     key, k_act, k_sample, k_upd = jax.random.split(ts.key, 4)
     learning = ts.step >= config.learning_starts
     ts, rows = collect(config, algo, params, ts, k_act)
@@ -166,6 +215,7 @@ def iteration(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: Train
     # The batches are drawn here, outside the cond, so the (large) buffer is not a cond operand.
     batches = jax.vmap(lambda k: mixed_batch(config, buffer, ts.demos, k, ts.step))(
         jax.random.split(k_sample, config.updates_per_step))
+    batches = sharding.constrain_lots(batches, mesh, axis=1)
     run = lambda agent, k, b: _updates(config, algo, agent, b, k)
     shapes = jax.eval_shape(run, ts.agent, k_upd, batches)[1]
     skip = lambda agent, k, b: (agent, jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes))
@@ -174,31 +224,35 @@ def iteration(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: Train
     return ts, {**metrics, "learning": learning.astype(jnp.float32)}
 
 
-def run_iterations(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: TrainingState, n_iters: int):
+def run_iterations(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: TrainingState, n_iters: int,
+                   mesh=None):
     """``n_iters`` iterations in one scan: ``(ts, metrics)``, the metrics averaged over the
     iterations that learnt."""
-    ts, metrics = jax.lax.scan(lambda t, _: iteration(config, algo, params, t), ts, None, length=n_iters)
+    step = lambda t, _: iteration(config, algo, params, constrain_state(t, mesh), mesh)
+    ts, metrics = jax.lax.scan(step, ts, None, length=n_iters)
+    ts = constrain_state(ts, mesh)
     learning = metrics.pop("learning")
     denom = jnp.maximum(jnp.sum(learning), 1.0)
     return ts, {k: jnp.sum(v * learning) / denom for k, v in metrics.items()}
 
 
-def pretrain(config: TrainConfig, algo: Algorithm, ts: TrainingState, n_steps: int):
+def pretrain(config: TrainConfig, algo: Algorithm, ts: TrainingState, n_steps: int, mesh=None):
     """``n_steps`` gradient steps on demonstration-only batches (before any collection)."""
     def body(agent, key):
         k_batch, k_upd = jax.random.split(key)
-        batch = rb.sample(ts.demos.buffer, k_batch, config.batch_size)
+        batch = sharding.constrain_lots(rb.sample(ts.demos.buffer, k_batch, config.batch_size), mesh)
         batch = {**batch, "demo": jnp.ones((config.batch_size,), bool), "bc_weight": bc_weight(config, 0)}
         return algo.update(agent, batch, k_upd)
 
     key, k_run = jax.random.split(ts.key)
     agent, metrics = jax.lax.scan(body, ts.agent, jax.random.split(k_run, n_steps))
-    return ts.replace(agent=agent, key=key), jax.tree_util.tree_map(jnp.mean, metrics)
+    return constrain_state(ts.replace(agent=agent, key=key), mesh), jax.tree_util.tree_map(jnp.mean, metrics)
 
 
-def init_state(config: TrainConfig, algo: Algorithm, params: EnvParams, key, demos=None) -> TrainingState:
+def init_state(config: TrainConfig, algo: Algorithm, params: EnvParams, key, demos=None, mesh=None) -> TrainingState:
     """A fresh run of ``config``: the agent, ``num_envs`` lots (all done, so their first step draws
-    a start from the reset distribution; that step is not stored), an empty buffer, ``demos``."""
+    a start from the reset distribution; that step is not stored), an empty buffer, ``demos``;
+    placed on ``mesh`` when one is given."""
     if config.demos.enabled and demos is None:
         raise ValueError("config.demos.enabled: pass the demonstrations (jaxpark.agents.demos.plan_demos(config))")
     k_agent, k_env, k_next = jax.random.split(key, 3)
@@ -211,37 +265,53 @@ def init_state(config: TrainConfig, algo: Algorithm, params: EnvParams, key, dem
     dtype = jnp.dtype(config.obs_dtype)
     buffer = rb.init(example, config.buffer_size, {"obs": dtype, "next_obs": dtype})
     n = config.num_envs
-    return TrainingState(agent=agent, env_states=states, buffer=buffer, step=jnp.zeros((), jnp.int32), key=k_next,
-                         episode_return=jnp.zeros((n,)), episode_tag=jnp.zeros((n,), bool),
-                         level=jnp.zeros((), jnp.float32), walk_ema=jnp.zeros(()),
-                         stats={k: jnp.zeros(()) for k in STAT_KEYS}, demos=demos if config.demos.enabled else None)
+    ts = TrainingState(agent=agent, env_states=states, buffer=buffer, step=jnp.zeros((), jnp.int32), key=k_next,
+                       episode_return=jnp.zeros((n,)), episode_tag=jnp.zeros((n,), bool),
+                       level=jnp.zeros((), jnp.float32), walk_ema=jnp.zeros(()),
+                       stats={k: jnp.zeros(()) for k in STAT_KEYS}, demos=demos if config.demos.enabled else None)
+    return ts if mesh is None else jax.device_put(ts, state_shardings(ts, mesh))
 
 
 def iterations_per_chunk(config: TrainConfig) -> int:
     return max(1, config.log_every // steps_per_iteration(config))
 
 
-def make_trainer(config: TrainConfig, wrap: Callable | None = None, donate: bool = True) -> Trainer:
-    """The jitted pieces of a run of ``config`` (its algorithm from :func:`~jaxpark.agents.core.make_algorithm`).
+def _placing(jitted: Callable, place: Callable) -> Callable:
+    """``(ts, n) -> jitted(place(ts), n)``; the jitted function stays reachable as ``.jitted``."""
+    def call(ts, n):
+        return jitted(place(ts), n)
+
+    call.jitted = jitted
+    return call
+
+
+def make_trainer(config: TrainConfig, wrap: Callable | None = None, donate: bool = True, mesh=None) -> Trainer:
+    """The jitted pieces of a run of ``config`` (its algorithm from :func:`~jaxpark.agents.core.make_algorithm`)
+    on ``mesh`` (default :func:`training_mesh`).
 
     ``init(key, demos=None)`` is eager (a jitted init would constant-fold the big zero buffer);
     with ``config.demos.enabled`` it needs the demonstrations
     (:func:`jaxpark.agents.demos.plan_demos`). ``train_chunk(state, n_iters)`` runs ``n_iters``
     iterations and donates ``state`` (pass ``donate=False`` to keep using it); ``wrap`` is applied
-    to the chunk function before ``jax.jit`` (tests pass ``chex.assert_max_traces``)."""
+    to the chunk function before ``jax.jit`` (tests pass ``chex.assert_max_traces``). Both take
+    a state from anywhere (a checkpoint's NumPy arrays) and ``place`` it on the mesh first."""
     check_train_config(config)
     algo = make_algorithm(config)
     params = make_params(config.env)
+    mesh = training_mesh(config) if mesh is None else mesh
 
     def run(ts, n_iters):
-        return run_iterations(config, algo, params, ts, n_iters)
+        return run_iterations(config, algo, params, ts, n_iters, mesh)
 
+    place = lambda ts: jax.device_put(ts, state_shardings(ts, mesh))     # a no-op on a placed state
     chunk = jax.jit(wrap(run) if wrap else run, static_argnums=1, donate_argnums=0 if donate else ())
+    pre = jax.jit(lambda ts, n: pretrain(config, algo, ts, n, mesh), static_argnums=1)
     return Trainer(config=config, algo=algo, params=params,
-                   init=lambda key, demos=None: init_state(config, algo, params, key, demos), train_chunk=chunk,
-                   evaluate=evaluate_fresh(params, algo.policy, config.action_repeat, config.eval_episodes),
-                   pretrain=jax.jit(lambda ts, n: pretrain(config, algo, ts, n), static_argnums=1),
-                   iters_per_chunk=iterations_per_chunk(config))
+                   init=lambda key, demos=None: init_state(config, algo, params, key, demos, mesh),
+                   train_chunk=_placing(chunk, place),
+                   evaluate=evaluate_fresh(params, algo.policy, config.action_repeat, config.eval_episodes, mesh),
+                   pretrain=_placing(pre, place),
+                   iters_per_chunk=iterations_per_chunk(config), mesh=mesh, place=place)
 
 
 def make_train(config: TrainConfig, demos=None) -> Callable:
@@ -263,6 +333,6 @@ def make_train(config: TrainConfig, demos=None) -> Callable:
     return train
 
 
-__all__ = ["STAT_KEYS", "TrainingState", "Trainer", "make_trainer", "make_train", "init_state", "iteration",
+__all__ = ["STAT_KEYS", "TrainingState", "Trainer", "training_mesh", "state_shardings", "constrain_state", "make_trainer", "make_train", "init_state", "iteration",
            "collect", "run_iterations", "pretrain", "mixed_batch", "replay_batch", "bc_weight", "demo_rows",
            "iterations_per_chunk"]
