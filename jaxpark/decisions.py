@@ -180,8 +180,12 @@ def evaluate_fresh(params: EnvParams, policy: Callable, repeat: int, n_episodes:
     def evaluate(policy_params, key):
         states = jax.vmap(reset_env, in_axes=(0, None))(jax.random.split(key, n_episodes), params)
         states = sharding.constrain_lots(states, mesh)
-        act = lambda s: policy(policy_params, s.obs)
-        episodes = jax.vmap(lambda s: run_episode(params, act, s, repeat))(states)
+
+        def episodes_of(states, policy_params):
+            act = lambda s: policy(policy_params, s.obs)
+            return jax.vmap(lambda s: run_episode(params, act, s, repeat))(states)
+
+        episodes = sharding.over_lots(episodes_of, mesh, replicated=(1,))(states, policy_params)
         return summarize(episodes.final, episodes.ret)
 
     return jax.jit(evaluate)
@@ -259,7 +263,7 @@ def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], ac
         mesh = sharding.single_device_mesh(mesh)
     capacity = common_capacity(cases)
     padded = [pad_case(c.strip(), *capacity) for c in cases]   # one shape compiles, whatever the batch
-    runner = jax.jit(jax.vmap(make_rollout(params, policy, action_repeat=action_repeat)))
+    runner = jax.jit(sharding.over_lots(jax.vmap(make_rollout(params, policy, action_repeat=action_repeat)), mesh))
     keys = case_keys(seed, len(cases))
     n_dev = sharding.mesh_size(mesh)
     size = -(-min(batch, len(cases)) // n_dev) * n_dev

@@ -119,6 +119,23 @@ def constrain_lots(tree: Any, mesh: Mesh | None, axis: int = 0) -> Any:
     return jax.lax.with_sharding_constraint(tree, lots_shardings(tree, mesh, axis))
 
 
+def over_lots(fn, mesh: Mesh | None, replicated: tuple[int, ...] = ()):
+    """``fn`` (a function of lot-batched arguments that returns lot-batched outputs) run by each
+    device on its own lots (``jax.shard_map``): the positional arguments in ``replicated`` are
+    whole on every device, the others and every output split along their leading axis. Needed
+    where a batched loop would otherwise wait on every device at each of its iterations (a
+    vmapped ``while_loop`` runs until its last lot is done: under plain ``jax.jit`` partitioning
+    that test is an all-reduce per iteration, here each device stops on its own). ``fn`` itself
+    without a mesh or with one device."""
+    if mesh is None or mesh_size(mesh) == 1:
+        return fn
+
+    def call(*args):
+        specs = tuple(PartitionSpec() if i in replicated else PartitionSpec(AXIS) for i in range(len(args)))
+        return jax.shard_map(fn, mesh=mesh, in_specs=specs, out_specs=PartitionSpec(AXIS), check_vma=False)(*args)
+    return call
+
+
 def to_host(tree: Any) -> Any:
     """A NumPy copy of ``tree`` on this process, whole (a value sharded over other processes is
     gathered: every process must call this at the same point)."""
@@ -196,5 +213,5 @@ def initialize_distributed(settings: dict) -> None:
 
 __all__ = ["AXIS", "ENV_COORDINATOR", "ENV_NUM_PROCESSES", "ENV_PROCESS_ID", "process_devices", "make_mesh", "local_mesh", "single_device_mesh",
            "mesh_size", "describe", "divides", "lots_spec", "lots_shardings", "replicated_shardings", "put_lots",
-           "put_replicated", "constrain_lots", "to_host", "agree_value", "agree", "is_main_process", "distributed_settings",
+           "put_replicated", "constrain_lots", "over_lots", "to_host", "agree_value", "agree", "is_main_process", "distributed_settings",
            "initialize_distributed"]

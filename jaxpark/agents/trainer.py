@@ -162,18 +162,21 @@ def mixed_batch(config: TrainConfig, buffer, demos, key, step):
 # ---------------------------------------------------------------------------------------------
 # The loop.
 
-def collect(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: TrainingState, key):
+def collect(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: TrainingState, key, mesh=None):
     """One collection step on every lot: ``(ts, transitions)`` with the lots, the episode
-    counters and the curriculum advanced (not yet the buffer, the key or the step count)."""
+    counters and the curriculum advanced (not yet the buffer, the key or the step count). With a
+    ``mesh``, each device steps its own lots (:func:`jaxpark.sharding.over_lots`)."""
     states = ts.env_states
     uniform = ts.step < config.learning_starts
     env_action, stored_action = algo.explore(ts.agent, states.obs, key, uniform)
     cur = config.curriculum
-    if cur.enabled:
-        reset = curriculum.reset_fn(cur, ts.level, ts.demos if config.demos.starts else None)
-    else:
-        reset = fresh_lots
-    nxt, tag = jax.vmap(lambda s, a: autoreset_step(params, s, a, config.action_repeat, reset))(states, env_action)
+
+    def step_lots(states, actions, level, demos):
+        reset = curriculum.reset_fn(cur, level, demos) if cur.enabled else fresh_lots
+        return jax.vmap(lambda s, a: autoreset_step(params, s, a, config.action_repeat, reset))(states, actions)
+
+    demos = ts.demos if cur.enabled and config.demos.starts else None
+    nxt, tag = sharding.over_lots(step_lots, mesh, replicated=(2, 3))(states, env_action, ts.level, demos)
     valid = ~states.done
     rows = {"obs": states.obs, "action": stored_action, "reward": nxt.reward, "next_obs": nxt.obs,
             "terminated": nxt.info["terminated"], "valid": valid}
@@ -210,7 +213,7 @@ def iteration(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: Train
     ``learning_starts`` on); with a ``mesh``, each batch is split along its rows."""
     key, k_act, k_sample, k_upd = jax.random.split(ts.key, 4)
     learning = ts.step >= config.learning_starts
-    ts, rows = collect(config, algo, params, ts, k_act)
+    ts, rows = collect(config, algo, params, ts, k_act, mesh)
     buffer = rb.add(ts.buffer, rows)
     # The batches are drawn here, outside the cond, so the (large) buffer is not a cond operand.
     batches = jax.vmap(lambda k: mixed_batch(config, buffer, ts.demos, k, ts.step))(
