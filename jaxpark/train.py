@@ -24,12 +24,19 @@ renamed into place once complete, with a manifest of its files), so a run killed
 Training stops at ``total_steps`` env steps. ``--resume`` continues the run in ``--out``: its
 recorded ``OUT/config.yaml`` (``--config`` may be left out; a ``--config`` or ``--set`` that
 differs from it is refused, naming the keys, except ``total_steps``, which may change to train
-longer or stop sooner), from its newest checkpoint that restores (a damaged one is skipped with
+longer or stop sooner, and ``devices``, which moves the run to another number of devices), from its newest checkpoint that restores (a damaged one is skipped with
 one line saying which file is wrong, and moved aside to ``STEP.corrupt``); training is
 deterministic, so the metrics continue exactly as an uninterrupted run's. The demonstrations are
 reused from ``OUT/demos.npz`` only when they were made for this config (a hash of its env,
 demonstration and action keys is stored with them); otherwise they are planned again. A new run
 into an ``--out`` that holds checkpoints is refused (``--resume`` it, or use another ``--out``).
+
+Devices and processes (:mod:`jaxpark.sharding`; README "Many devices"): the lots and batches are
+split over ``devices`` devices per process (0: all that divide ``num_envs``, ``batch_size`` and
+``eval_episodes``), which the first line names. ``--coordinator HOST:PORT --num-processes N
+--process-id I`` (or ``$JAX_COORDINATOR_ADDRESS``, ``$JAX_NUM_PROCESSES``, ``$JAX_PROCESS_ID``)
+start ``jax.distributed`` first; process 0 alone prints and writes, every process reads ``--out``
+on a resume.
 
 Every config value is checked before any work and before ``--out`` is created (one line naming
 the file and the key). A checkpoint that cannot be saved (a full disk) is a warning: training
@@ -82,7 +89,7 @@ def _parser():
                                                   "with --resume: the run's recorded OUT/config.yaml)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config key, e.g. --set total_steps=200000 --set env.lidar_noise=0 "
-                        "(on a --resume only total_steps may change)")
+                        "(on a --resume only total_steps and devices may change)")
     p.add_argument("--out", default=None, help="output directory (default: runs/<algo>_<scenario>)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its newest checkpoint that restores")
