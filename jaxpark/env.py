@@ -301,7 +301,13 @@ def refresh_bank(params: EnvParams, key, size: int | None = None) -> EnvParams:
 
 @struct.dataclass
 class State:
-    """One lot being driven. ``case`` is the lot as it started; ``moving`` the moving boxes now."""
+    """One lot being driven. ``case`` is the lot as it started; ``moving`` the moving boxes now.
+
+    ``box_trig`` (``f32[2, N + M]``) caches the cos and sin of the headings of ``case.obstacles``
+    then ``moving`` (:func:`box_trig`; a pedestrian keeps its heading), so that the sensors, the
+    collision test and the pedestrians do not recompute them on every step; None: computed where
+    needed (the same numbers).
+    """
 
     vehicle: VehicleState
     case: Case
@@ -311,6 +317,19 @@ class State:
     done: jnp.ndarray
     key: jnp.ndarray
     info: dict[str, Any]
+    box_trig: jnp.ndarray | None = None
+
+
+def box_trig(case: Case, moving=None):
+    """``f32[2, N + M]``: cos and sin of the headings of ``case.obstacles`` then of the moving
+    boxes (``moving``, default ``case.moving``)."""
+    moving = case.moving if moving is None else moving
+    return geometry.heading_trig(jnp.concatenate([case.obstacles[:, :5], moving[:, :5]]))
+
+
+def _split_trig(trig, n_static: int):
+    """``(static f32[2, N], moving f32[2, M])`` of a :func:`box_trig` array (None stays None)."""
+    return None if trig is None else (trig[:, :n_static], trig[:, n_static:])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -336,25 +355,28 @@ def reeds_shepp_to_spot(params: EnvParams, car: Car, vehicle: VehicleState, spot
     return shortest_length_jax(jnp.stack([vehicle.x, vehicle.y, vehicle.yaw]), jnp.stack([tx, ty, spot[2]]), radius)
 
 
-def in_collision(car: Car, vehicle: VehicleState, case: Case, moving):
-    """True when the footprint leaves the lot or overlaps a static box or polygon or a moving box."""
+def in_collision(car: Car, vehicle: VehicleState, case: Case, moving, trig=None):
+    """True when the footprint leaves the lot or overlaps a static box or polygon or a moving box
+    (``trig``: optional :func:`box_trig` of the boxes)."""
     foot = car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
+    static_trig, moving_trig = _split_trig(trig, case.obstacles.shape[0]) or (None, None)
     hit = geometry.box_outside_lot(foot, case.lot[0], case.lot[1])
-    hit |= geometry.overlaps_static(foot, *case.static_obstacles())
-    hit |= jnp.any(geometry.boxes_overlap(foot, moving[:, :5]) & case.moving_mask)
+    hit |= geometry.overlaps_static(foot, *case.static_obstacles(), box_trig=static_trig)
+    hit |= jnp.any(geometry.boxes_overlap(foot, moving[:, :5], trig_b=moving_trig) & case.moving_mask)
     return hit
 
 
-def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key):
+def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key, trig=None):
     """The observation vector (see the module docstring) and the LiDAR ranges in metres,
-    ``f32[params.scan_rays]`` (the observation keeps ``n_rays`` of them, evenly spaced)."""
+    ``f32[params.scan_rays]`` (the observation keeps ``n_rays`` of them, evenly spaced);
+    ``trig``: optional :func:`box_trig` of the boxes."""
     car, spot = case.car, case.spot
     foot = car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
     boxes = jnp.concatenate([case.obstacles, moving[:, :5]])
     mask = jnp.concatenate([case.obstacle_mask, case.moving_mask])
     ranges, grid = sensors.sense(foot[0], foot[1], vehicle.yaw, boxes, mask, case.lot, params.scan_rays,
                                  params.lidar_range, params.lidar_noise, params.grid_size, params.grid_cell, key,
-                                 case.polygons, case.polygon_mask)
+                                 case.polygons, case.polygon_mask, trig)
     tx, ty = car.rear_axle_from_center(spot[0], spot[1], spot[2])
     c, s = jnp.cos(vehicle.yaw), jnp.sin(vehicle.yaw)
     dx, dy = tx - vehicle.x, ty - vehicle.y
@@ -421,13 +443,13 @@ def first_state(params: EnvParams, case: Case, key, speed=0.0, steer=0.0) -> Sta
             "dist": dist, "yaw_error": yaw_error, "rs_dist": reeds_shepp_to_spot(params, case.car, vehicle, case.spot),
             "shielded": false, "finishing": false}
     return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
-                 reward=zero, done=false, key=key, info=info)
+                 reward=zero, done=false, key=key, info=info, box_trig=box_trig(case))
 
 
 def observe_state(params: EnvParams, state: State, key) -> State:
     """``state`` with its observation and LiDAR ranges (``info["lidar"]``) computed; ``key``
     draws the sensor noise."""
-    obs, ranges = observe(params, state.vehicle, state.case, state.moving, key)
+    obs, ranges = observe(params, state.vehicle, state.case, state.moving, key, state.box_trig)
     return state.replace(obs=obs, info={**state.info, "lidar": ranges})
 
 
@@ -476,9 +498,11 @@ def advance(params: EnvParams, state: State, action) -> State:
     action, had_nan = sanitize_action(action)
     case, car = state.case, state.case.car
     vehicle = bicycle_step(car, state.vehicle, action, params.dt, params.max_speed, params.max_accel)
+    trig = state.box_trig
     moving = move_obstacles(state.moving, case.lot, params.dt, case.static_obstacles(),
-                            car.footprint(vehicle.x, vehicle.y, vehicle.yaw))
-    collision = in_collision(car, vehicle, case, moving)
+                            car.footprint(vehicle.x, vehicle.y, vehicle.yaw),
+                            trig=_split_trig(trig, case.obstacles.shape[0]))
+    collision = in_collision(car, vehicle, case, moving, trig)
     dist, yaw_error, inside = parking_errors(car, vehicle, case.spot)
     rs = reeds_shepp_to_spot(params, car, vehicle, case.spot)
     abs_err = jnp.abs(yaw_error)

@@ -24,6 +24,24 @@ def array_module(*values):
     return jnp if any(isinstance(v, jax.Array) for v in values) else np
 
 
+def materialized(x):
+    """``x`` (a JAX array of a 32-bit type), computed into memory at this point.
+
+    XLA fuses cheap elementwise work (trigonometry included) into its consumers and recomputes
+    it for every element they read, and XLA CPU removes ``jax.lax.optimization_barrier`` before
+    fusing: a per-row result unpacked into 16 cells is computed 16 times, a per-box cosine once
+    per (box, pair). XLA does not fuse across a while loop, and cannot remove this one: its trip
+    count (0 unless the first word is 0x9E3779B9, then 1) depends on the data, and its body,
+    the identity in its one run, does not visibly pass ``x`` through (a carry passed through
+    unchanged would be hoisted out of the loop). It returns ``x`` bit for bit.
+    """
+    words = jax.lax.bitcast_convert_type(x, jnp.uint32)
+    count = (words.reshape(-1)[0] == jnp.uint32(0x9E3779B9)).astype(jnp.int32)
+    body = lambda c: (c[0] - 1, jnp.where(c[0] > 1, c[1] + jnp.uint32(1), c[1]))
+    words = jax.lax.while_loop(lambda c: c[0] > 0, body, (count, words))[1]
+    return jax.lax.bitcast_convert_type(words, x.dtype)
+
+
 def wrap_angle(angle):
     """Wraps radians to (-pi, pi]."""
     xp = array_module(angle)
@@ -51,17 +69,19 @@ def box_corners(box):
     return xp.stack([cx, cy], axis=-1)
 
 
-def boxes_overlap(a, b):
+def boxes_overlap(a, b, trig_a=None, trig_b=None):
     """True where boxes ``a`` and ``b`` (``f32[..., 5]``, broadcast) strictly interpenetrate.
 
     Separating-axis test on the four edge normals: the boxes are apart when, on some axis, the
     distance between the projected centres is at least the sum of the projected half-extents.
+    ``trig_a`` / ``trig_b``: optional ``(cos, sin)`` of the boxes' headings, computed once by the
+    caller (the simulator caches those of its static boxes); the same numbers as without them.
     """
     xp = array_module(a, b)
     dx = b[..., 0] - a[..., 0]
     dy = b[..., 1] - a[..., 1]
-    ca, sa = xp.cos(a[..., 2]), xp.sin(a[..., 2])
-    cb, sb = xp.cos(b[..., 2]), xp.sin(b[..., 2])
+    ca, sa = trig_a if trig_a is not None else (xp.cos(a[..., 2]), xp.sin(a[..., 2]))
+    cb, sb = trig_b if trig_b is not None else (xp.cos(b[..., 2]), xp.sin(b[..., 2]))
     hla, hwa = 0.5 * a[..., 3], 0.5 * a[..., 4]
     hlb, hwb = 0.5 * b[..., 3], 0.5 * b[..., 4]
     # cos/sin of the relative heading: |u_a . u_b| etc. for the projected half-extents.
@@ -234,14 +254,20 @@ def drop_repeated_vertices(points, tolerance: float = 1e-9) -> np.ndarray:
     return pts[keep] if keep.any() else pts[:1]
 
 
-def overlaps_static(box, boxes, box_mask, polygons, polygon_mask):
+def heading_trig(boxes):
+    """``f32[2, ...]``: the cos and sin of the headings of boxes ``f32[..., 5]``."""
+    xp = array_module(boxes)
+    return xp.stack([xp.cos(boxes[..., 2]), xp.sin(boxes[..., 2])])
+
+
+def overlaps_static(box, boxes, box_mask, polygons, polygon_mask, box_trig=None):
     """True where boxes ``f32[..., 5]`` strictly overlap any of the masked static boxes
     ``f32[N, 5]`` (``box_mask: bool[N]``) or polygons ``f32[P, V, 2]`` (``polygon_mask: bool[P]``):
     the one static-obstacle test of the simulator, the finish, the curriculum and the trajectory
     check (``*case.static_obstacles()`` gives the four arrays). With no polygon slots (``P = 0``)
-    only the boxes are tested."""
+    only the boxes are tested. ``box_trig``: optional :func:`heading_trig` of ``boxes``."""
     xp = array_module(box, boxes, polygons)
-    hit = xp.any(boxes_overlap(box[..., None, :], boxes) & box_mask, axis=-1)
+    hit = xp.any(boxes_overlap(box[..., None, :], boxes, trig_b=box_trig) & box_mask, axis=-1)
     if polygons.shape[-3]:
         hit = hit | xp.any(box_polygon_overlap(box[..., None, :], polygons) & polygon_mask, axis=-1)
     return hit

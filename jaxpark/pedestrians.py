@@ -29,7 +29,7 @@ from jaxpark import geometry
 YIELD_MARGIN = 0.3
 
 
-def move_obstacles(moving, lot, dt, static=None, car=None, yield_margin: float = YIELD_MARGIN):
+def move_obstacles(moving, lot, dt, static=None, car=None, yield_margin: float = YIELD_MARGIN, trig=None):
     """Advances moving boxes ``f32[M, 7]`` by ``dt`` seconds (see the module docstring).
 
     Args:
@@ -41,6 +41,9 @@ def move_obstacles(moving, lot, dt, static=None, car=None, yield_margin: float =
         (:meth:`jaxpark.cases.Case.static_obstacles`); None: walls only.
       car: optional ``f32[5]`` footprint box of the car after this step, which pedestrians yield
         to; None: no car.
+      trig: optional ``(static_trig f32[2, N], moving_trig f32[2, M])``, the cos and sin of the
+        static and moving boxes' headings (:func:`jaxpark.geometry.heading_trig`; headings do not
+        change as they walk), so that they are not recomputed for every pair; the same result.
     """
     xp = geometry.array_module(moving, lot, dt)
     pos, shape, vel = moving[:, :2], moving[:, 2:5], moving[:, 5:7]
@@ -51,7 +54,11 @@ def move_obstacles(moving, lot, dt, static=None, car=None, yield_margin: float =
         boxes, box_mask, polygons, polygon_mask = static
         now = moving[:, None, :5]
         nxt = xp.concatenate([ahead, shape], axis=1)[:, None, :]
-        enters = (geometry.boxes_overlap(nxt, boxes[None]) & ~geometry.boxes_overlap(now, boxes[None])) & box_mask
+        ta = tb = None
+        if trig is not None:
+            ta, tb = (trig[1][0][:, None], trig[1][1][:, None]), (trig[0][0][None], trig[0][1][None])
+        enters = (geometry.boxes_overlap(nxt, boxes[None], ta, tb)
+                  & ~geometry.boxes_overlap(now, boxes[None], ta, tb)) & box_mask
         enters = xp.any(enters, axis=1)
         if polygons.shape[-3]:
             into = (geometry.box_polygon_overlap(nxt, polygons[None])
@@ -61,7 +68,8 @@ def move_obstacles(moving, lot, dt, static=None, car=None, yield_margin: float =
         ahead = xp.where(enters[:, None], pos, ahead)
     if car is not None:
         grown = xp.concatenate([car[:3], car[3:5] + 2.0 * yield_margin])
-        near = geometry.boxes_overlap(xp.concatenate([ahead, shape], axis=1), grown)
+        near = geometry.boxes_overlap(xp.concatenate([ahead, shape], axis=1), grown,
+                                      None if trig is None else (trig[1][0], trig[1][1]))
         towards = xp.sum(vel * (car[:2] - pos), axis=1) > 0.0
         ahead = xp.where((near & towards)[:, None], pos, ahead)
     return xp.concatenate([ahead, shape, vel], axis=1)

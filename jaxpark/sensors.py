@@ -34,15 +34,17 @@ def standard_normal16(key, n: int):
     return jnp.sqrt(2.0).astype(jnp.float32) * jax.scipy.special.erfinv(u)
 
 
-def _boxes_in_sensor_frame(origin_x, origin_y, yaw, boxes):
+def _boxes_in_sensor_frame(origin_x, origin_y, yaw, boxes, trig=None):
     """Per-box coefficients ``f32[6, B]``: the sensor origin in each box frame ``(px, py)``, the
     heading of the sensor relative to the box ``(cos, sin)`` and the half-extents ``(hl, hw)``.
 
-    They are computed once per box and kept behind an optimisation barrier, so that XLA does not
-    re-evaluate the trigonometry inside the (rays x boxes) or (cells x boxes) loops it fuses
-    (measured: 10-25x faster on CPU). LiDAR and grid share them when centred at the same point.
+    They are computed once per box (behind an optimisation barrier, which XLA CPU of jax 0.10
+    drops before fusing: the stack of six rows is what keeps them in memory), so that XLA does
+    not re-evaluate the trigonometry inside the (rays x boxes) loops it fuses. ``trig``: the cos
+    and sin of the boxes' headings, ``f32[2, B]``, when the caller has them (the simulator caches
+    them in its state). LiDAR and grid share them when centred at the same point.
     """
-    c, s = jnp.cos(boxes[:, 2]), jnp.sin(boxes[:, 2])
+    c, s = (jnp.cos(boxes[:, 2]), jnp.sin(boxes[:, 2])) if trig is None else (trig[0], trig[1])
     cy, sy = jnp.cos(yaw), jnp.sin(yaw)
     rx, ry = origin_x - boxes[:, 0], origin_y - boxes[:, 1]
     coef = jnp.stack([rx * c + ry * s, -rx * s + ry * c, cy * c + sy * s, sy * c - cy * s,
@@ -119,7 +121,60 @@ def _row_intervals(offset, slope, half, tiny=1e-9):
     return jnp.minimum(a, b), jnp.maximum(a, b)
 
 
+def _column_span(lo, hi, grid_size: int):
+    """Bit ``j`` (``uint32``) set where the grid column ``j`` (lattice index ``j - (G - 1) / 2``)
+    satisfies ``lo <= index <= hi``: exactly the float comparisons of the cells against the
+    bounds, done once per bound. ``ceil`` / ``floor`` of the bound give the first / last column up
+    to one rounding of the subtraction, and one exact comparison on each side corrects it."""
+    g = grid_size
+    c0 = -0.5 * (g - 1)
+    first = jnp.clip(jnp.ceil(lo - c0), 0.0, g)          # first column with index >= lo
+    first = jnp.where((first > 0) & (c0 + (first - 1.0) >= lo), first - 1.0, first)
+    first = jnp.where((first < g) & (c0 + first < lo), first + 1.0, first)
+    last = jnp.clip(jnp.floor(hi - c0), -1.0, g - 1)     # last column with index <= hi
+    last = jnp.where((last < g - 1) & (c0 + (last + 1.0) <= hi), last + 1.0, last)
+    last = jnp.where((last >= 0) & (c0 + last > hi), last - 1.0, last)
+    one = jnp.uint32(1)
+    below = lambda n: jax.lax.shift_left(one, n.astype(jnp.uint32)) - one   # bits 0 .. n-1 (n <= 32)
+    return below(last + 1.0) & ~below(first)
+
+
 def _grid(center_x, center_y, yaw, coef, mask, lot, grid_size, cell_size, polygons=None, polygon_mask=None):
+    # Along each grid row (fixed forward index) the cells inside a box form one interval of the
+    # left index, so the work is per (row, box): the interval's columns as a bit mask (grids up
+    # to 32 cells wide), OR-ed over the boxes, then unpacked into the row's cells.
+    if grid_size > 32:
+        return _grid_by_cells(center_x, center_y, yaw, coef, mask, lot, grid_size, cell_size, polygons, polygon_mask)
+    forward, left = grid_lattice(grid_size)
+    rows = forward[:, 0]                                  # [G] forward index of each row
+    c, s = jnp.cos(yaw) * cell_size, jnp.sin(yaw) * cell_size
+    # Inside the lot: 0 <= cx + f c - l s <= W and 0 <= cy + f s + l c <= H.
+    lo_x, hi_x = _row_intervals(center_x + rows * c - 0.5 * lot[0], -s, 0.5 * lot[0])
+    lo_y, hi_y = _row_intervals(center_y + rows * s - 0.5 * lot[1], c, 0.5 * lot[1])
+    full = jnp.uint32((1 << grid_size) - 1)
+    bits = full & ~_column_span(jnp.maximum(lo_x, lo_y), jnp.minimum(hi_x, hi_y), grid_size)   # [G]
+    if coef.shape[1]:
+        u0, w0, cr, sr, hl, hw = coef
+        cr, sr = cr * cell_size, sr * cell_size
+        # Cell (f, l) in a box frame: u = u0 + f cr - l sr, w = w0 + f sr + l cr; boxes x rows.
+        u0, w0, cr, sr, hl, hw, mask = (a[:, None] for a in (u0, w0, cr, sr, hl, hw, mask))
+        lo_u, hi_u = _row_intervals(u0 + rows * cr, -sr, hl)
+        lo_w, hi_w = _row_intervals(w0 + rows * sr, cr, hw)
+        spans = _column_span(jnp.where(mask, jnp.maximum(lo_u, lo_w), jnp.inf), jnp.minimum(hi_u, hi_w), grid_size)
+        for b in range(spans.shape[0]):  # unrolled: elementwise over the rows
+            bits = bits | spans[b]
+        bits = geometry.materialized(bits)   # once per row, not once per cell of the unpacking below
+    columns = jnp.arange(grid_size, dtype=jnp.uint32)
+    occupied = (jax.lax.shift_right_logical(bits[:, None], columns[None, :]) & jnp.uint32(1)) == 1
+    if _has_polygons(polygons):  # cell centres in the world, crossing test per polygon: [G, G, P]
+        px = center_x + forward * c - left * s
+        py = center_y + forward * s + left * c
+        inside = geometry.points_in_polygon(px[..., None], py[..., None], polygons) & polygon_mask
+        occupied = occupied | jnp.any(inside, axis=-1)
+    return occupied.astype(jnp.float32)
+
+
+def _grid_by_cells(center_x, center_y, yaw, coef, mask, lot, grid_size, cell_size, polygons=None, polygon_mask=None):
     # Along each grid row (fixed forward index) the cells inside a box form one interval of the
     # left index, so the work per (cell, box) is two comparisons with per-(row, box) bounds.
     forward, left = grid_lattice(grid_size)
@@ -166,8 +221,9 @@ def occupancy_grid(center_x, center_y, yaw, boxes, mask, lot, grid_size: int, ce
 
 
 def sense(x, y, yaw, boxes, mask, lot, n_rays: int, max_range, noise_std, grid_size: int, cell_size, key,
-          polygons=None, polygon_mask=None):
-    """``(lidar(...), occupancy_grid(...))`` from the same point, sharing the per-box work."""
-    coef = _boxes_in_sensor_frame(x, y, yaw, boxes)
+          polygons=None, polygon_mask=None, box_trig=None):
+    """``(lidar(...), occupancy_grid(...))`` from the same point, sharing the per-box work
+    (``box_trig``: optional ``f32[2, B]`` cos and sin of the boxes' headings, computed once)."""
+    coef = _boxes_in_sensor_frame(x, y, yaw, boxes, box_trig)
     return (_lidar(x, y, yaw, coef, mask, lot, n_rays, max_range, noise_std, key, polygons, polygon_mask),
             _grid(x, y, yaw, coef, mask, lot, grid_size, cell_size, polygons, polygon_mask))
