@@ -2,6 +2,7 @@
 
     python benchmarks/env_throughput.py                       # 1 ... 16384 lots, all scenarios
     python benchmarks/env_throughput.py --lots 4096 --peer    # + highway-env parking-v0 side by side
+    python benchmarks/env_throughput.py --lots 4096 --lot-bank 0   # a lot generated at every reset
     python benchmarks/env_throughput.py --json out/env_throughput.json
 
 Each measurement runs ``--steps`` auto-resetting steps with uniform random actions inside one
@@ -9,6 +10,12 @@ jitted ``lax.scan`` (default sensors: 64 LiDAR rays with noise, 16 x 16 grid), a
 that compiles (reported apart as ``compile_s``). Steps/s = lots x steps / best wall time of
 ``--repeats`` runs. ``--peer`` measures highway-env's ``parking-v0`` (``pip install highway-env``)
 with random actions in the same process and prints the ratio.
+
+Reset distribution (``--lot-bank``): by default (``lots``, since issue 21) a done lot restarts on
+one of a bank of as many pre-sampled random lots as there are lots (``EnvConfig.lot_bank``), the
+trainer-style distribution whose bank is refreshed between chunks of training; ``--lot-bank 0``
+generates a fresh lot at every reset (every lot pays for the generator on every step, because
+``jnp.where`` evaluates both branches); ``--lot-bank N`` a bank of N lots.
 """
 
 from __future__ import annotations
@@ -26,7 +33,8 @@ import jax.numpy as jnp
 import jaxpark
 
 
-def measure(scenario: str, lots: int, steps: int, repeats: int, lot_bank: int) -> dict:
+def measure(scenario: str, lots: int, steps: int, repeats: int, lot_bank) -> dict:
+    lot_bank = lots if lot_bank == "lots" else int(lot_bank)
     env = jaxpark.make(scenario, lot_bank=lot_bank)
     params = env.params
     batched_step = jax.vmap(jaxpark.step, in_axes=(None, 0, 0))
@@ -90,13 +98,16 @@ def main(argv=None) -> None:
     parser.add_argument("--lots", default="1,16,256,1024,4096,16384", help="comma-separated numbers of lots")
     parser.add_argument("--steps", type=int, default=50, help="steps per timed run")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per point (best is kept)")
-    parser.add_argument("--lot-bank", type=int, default=0,
-                        help="auto-reset from a bank of this many pre-sampled lots (0: sample every reset)")
+    parser.add_argument("--lot-bank", default="lots",
+                        help="auto-reset from a bank of this many pre-sampled lots; 'lots' (the default): as many "
+                             "as there are lots; 0: generate a fresh lot at every reset")
     parser.add_argument("--peer", action="store_true", help="also measure highway-env parking-v0")
     parser.add_argument("--peer-seconds", type=float, default=10.0)
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args(argv)
     lots = [int(n) for n in args.lots.split(",")]
+    if args.lot_bank != "lots" and not (args.lot_bank.isdigit()):
+        parser.error(f"--lot-bank must be a number of lots or 'lots', got {args.lot_bank!r}")
     scenarios = [s.strip() for s in args.scenarios.split(",")]
     for s in scenarios:
         if s not in jaxpark.SCENARIOS:
