@@ -12,10 +12,14 @@ that compiles (reported apart as ``compile_s``). Steps/s = lots x steps / best w
 with random actions in the same process and prints the ratio.
 
 Reset distribution (``--lot-bank``): by default (``lots``, since issue 21) a done lot restarts on
-one of a bank of as many pre-sampled random lots as there are lots (``EnvConfig.lot_bank``), the
-trainer-style distribution whose bank is refreshed between chunks of training; ``--lot-bank 0``
-generates a fresh lot at every reset (every lot pays for the generator on every step, because
-``jnp.where`` evaluates both branches); ``--lot-bank N`` a bank of N lots.
+one of a bank of as many pre-sampled random lots as there are lots (``EnvConfig.lot_bank``);
+``--lot-bank 0`` generates a fresh lot at every reset (every lot pays for the generator on every
+step, because ``jnp.where`` evaluates both branches); ``--lot-bank N`` a bank of N lots.
+
+Devices: the lots are split over all local devices (:func:`jaxpark.sharding.local_mesh`, each
+device stepping its own with :func:`jaxpark.sharding.over_lots`); on a CPU that is one device
+unless ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` splits it (``benchmarks/scaling.py``
+compares the counts). ``--lots`` must then be a multiple of the device count.
 """
 
 from __future__ import annotations
@@ -31,31 +35,39 @@ import jax
 import jax.numpy as jnp
 
 import jaxpark
+from jaxpark import sharding
 
 
-def measure(scenario: str, lots: int, steps: int, repeats: int, lot_bank) -> dict:
+def measure(scenario: str, lots: int, steps: int, repeats: int, lot_bank, mesh=None) -> dict:
+    """One scenario at ``lots`` lots split over ``mesh`` (default: all local devices)."""
     lot_bank = lots if lot_bank == "lots" else int(lot_bank)
+    mesh = sharding.local_mesh() if mesh is None else mesh
+    if lots % sharding.mesh_size(mesh):
+        sys.exit(f"--lots ({lots}) must be a multiple of the {sharding.mesh_size(mesh)} devices")
     env = jaxpark.make(scenario, lot_bank=lot_bank)
     params = env.params
-    batched_step = jax.vmap(jaxpark.step, in_axes=(None, 0, 0))
+    batched_step = sharding.over_lots(jax.vmap(lambda s, a: jaxpark.step(params, s, a)), mesh)
 
     @jax.jit
     def run(states, key):
         def body(states, k):
             actions = jax.random.uniform(k, (lots, 2), minval=-1.0, maxval=1.0)
-            states = batched_step(params, states, actions)
+            states = batched_step(states, actions)
             return states, states.done.sum()
         return jax.lax.scan(body, states, jax.random.split(key, steps))
 
-    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(0), lots))
+    states = sharding.put_lots(jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(0), lots)), mesh)
     start = time.perf_counter()
-    states, dones = jax.block_until_ready(run(states, jax.random.key(1)))
+    for k in (1, 2):     # split over devices, the second call compiles for the placement the first returned
+        states, dones = jax.block_until_ready(run(states, jax.random.key(k)))
+        if sharding.mesh_size(mesh) == 1:
+            break
     compile_s = time.perf_counter() - start
     best = float("inf")
     episodes = 0
     for r in range(repeats):
         start = time.perf_counter()
-        states, dones = jax.block_until_ready(run(states, jax.random.key(2 + r)))
+        states, dones = jax.block_until_ready(run(states, jax.random.key(3 + r)))
         best = min(best, time.perf_counter() - start)
         episodes += int(dones.sum())
     return {"scenario": scenario, "lots": lots, "steps": steps, "lot_bank": lot_bank,

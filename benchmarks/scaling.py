@@ -12,9 +12,10 @@ with its device.
 
 Two measurements per device count, each after a first call that compiles (reported apart):
 
-- **env**: ``--lots`` auto-resetting lots of each scenario stepped with uniform random actions
-  inside one jitted ``lax.scan`` of ``--steps`` steps, the lots split over the devices; env steps
-  per second = lots x steps / best wall time of ``--repeats``;
+- **env**: ``benchmarks/env_throughput.py``'s measurement with a fresh lot at every reset
+  (``--lot-bank 0``): ``--lots`` auto-resetting lots of each scenario stepped with uniform random
+  actions inside one jitted ``lax.scan`` of ``--steps`` steps, the lots split over the devices;
+  env steps per second = lots x steps / best wall time of ``--repeats``;
 - **train**: one chunk of ``python -m jaxpark.train``'s default config (``configs/sac_perpendicular.yaml``,
   demonstrations off, learning from the first step, ``--set`` overrides) split over the devices:
   gradient steps per second and env steps per second of the whole chunk (collection and updates).
@@ -35,35 +36,13 @@ DEFAULT_CONFIG = os.path.join(ROOT, "configs", "sac_perpendicular.yaml")
 
 
 def measure_env(scenario: str, lots: int, steps: int, repeats: int, mesh) -> dict:
-    import jax
+    """``benchmarks/env_throughput.py``'s measurement (fresh lots at every reset) on ``mesh``."""
+    sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
+    from env_throughput import measure
 
-    import jaxpark
-    from jaxpark import sharding
-
-    env = jaxpark.make(scenario)
-    params = env.params
-    step = jax.vmap(jaxpark.step, in_axes=(None, 0, 0))
-
-    @jax.jit
-    def run(states, key):
-        def body(states, k):
-            actions = jax.random.uniform(k, (lots, 2), minval=-1.0, maxval=1.0)
-            states = sharding.over_lots(lambda s, a: step(params, s, a), mesh)(states, actions)
-            return states, states.done.sum()
-        return jax.lax.scan(body, states, jax.random.split(key, steps))
-
-    states = sharding.put_lots(jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(0), lots)), mesh)
-    t = time.perf_counter()
-    for k in (1, 2):      # the second call compiles again for the placement the first one returned
-        states, _ = jax.block_until_ready(run(states, jax.random.key(k)))
-    compile_s = time.perf_counter() - t
-    best = float("inf")
-    for r in range(repeats):
-        t = time.perf_counter()
-        states, _ = jax.block_until_ready(run(states, jax.random.key(3 + r)))
-        best = min(best, time.perf_counter() - t)
-    return {"scenario": scenario, "lots": lots, "steps": steps, "env_steps_per_s": lots * steps / best,
-            "compile_s": compile_s, "best_run_s": best}
+    r = measure(scenario, lots, steps, repeats, lot_bank=0, mesh=mesh)
+    return {"scenario": scenario, "lots": lots, "steps": steps, "env_steps_per_s": r["steps_per_s"],
+            "compile_s": r["compile_s"], "best_run_s": r["best_run_s"]}
 
 
 def measure_train(config: str, sets: list[str], devices: int, repeats: int) -> dict:
