@@ -83,7 +83,7 @@ def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
         first, (more, more_taken) = jax.lax.scan(one, first, actions[1:])
         poses, taken = jnp.concatenate([poses, more]), jnp.concatenate([taken, more_taken])
     reward = first.reward - params.reward.shield * shielded
-    info = {**first.info, "shielded": shielded, "finishing": finishing}
+    info = {**first.info, "shielded": shielded, "finishing": finishing, "action": actions[0].astype(jnp.float32)}
     first = first.replace(reward=reward.astype(jnp.float32), info=info)
     return first, poses, taken
 

@@ -39,8 +39,9 @@ Termination: ``terminated`` on strict success or collision, ``truncated`` when `
 is. The auto-reset (``jaxpark.step``, ``env.step``, the trainer) is :mod:`jaxpark.autoreset`.
 ``info`` holds ``success`` (strict), ``loose_success``, ``collision``, ``terminated``,
 ``truncated``, ``steps``, ``lidar`` (metres), ``nan_actions``, ``dist`` (m), ``yaw_error`` (rad),
-``rs_dist`` (m), ``shielded`` (the safety shield acted on the last decision) and ``finishing``
-(the Reeds-Shepp finish drove the last decision, :mod:`jaxpark.finish`).
+``rs_dist`` (m), ``shielded`` (the safety shield acted on the last decision), ``finishing``
+(the Reeds-Shepp finish drove the last decision, :mod:`jaxpark.finish`) and ``action``
+(``f32[2]``, what the car drove: the last step's action, of a decision its first step's).
 
 Safety shield (``EnvConfig.shield``, off by default): part of the decision loop
 (:func:`jaxpark.decisions.drive`), not of this core. Before each decision it may replace the
@@ -441,7 +442,7 @@ def first_state(params: EnvParams, case: Case, key, speed=0.0, steer=0.0) -> Sta
             "truncated": false, "steps": jnp.zeros((), jnp.int32),
             "lidar": jnp.zeros((params.scan_rays,), jnp.float32), "nan_actions": jnp.zeros((), jnp.int32),
             "dist": dist, "yaw_error": yaw_error, "rs_dist": reeds_shepp_to_spot(params, case.car, vehicle, case.spot),
-            "shielded": false, "finishing": false}
+            "shielded": false, "finishing": false, "action": jnp.zeros((2,), jnp.float32)}
     return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
                  reward=zero, done=false, key=key, info=info, box_trig=box_trig(case))
 
@@ -521,7 +522,7 @@ def advance(params: EnvParams, state: State, action) -> State:
             "truncated": truncated, "steps": steps, "lidar": state.info["lidar"],
             "nan_actions": state.info["nan_actions"] + had_nan.astype(jnp.int32), "dist": dist,
             "yaw_error": yaw_error, "rs_dist": rs, "shielded": state.info["shielded"],
-            "finishing": state.info["finishing"]}
+            "finishing": state.info["finishing"], "action": jnp.asarray(action, jnp.float32)}
     return state.replace(vehicle=vehicle, moving=moving, reward=reward.astype(jnp.float32),
                          done=terminated | truncated, info=info)
 

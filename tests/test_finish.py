@@ -95,3 +95,64 @@ def test_bad_finish_options_are_refused():
                      (dict(finish_margin=-0.1), "finish_margin"), (dict(finish_candidates=0), "finish_candidates")):
         with pytest.raises(ValueError, match=word):
             jaxpark.make("perpendicular", **kw)
+
+
+def test_the_decision_records_what_it_drove_and_the_replay_stores_it(tmp_path):
+    """``info["action"]`` is the action the finish drove (the policy stood still); the trainer's
+    replay stores it where the finish drove (SAC as it is, DQN as the nearest grid index) and the
+    policy's own action elsewhere."""
+    from jaxpark.agents import core, trainer
+    from jaxpark.agents.config import DQNConfig, TrainConfig
+    from jaxpark.agents.dqn import action_to_index
+
+    env = _env()
+    state = _state(tmp_path, env)
+    plan = _plan(env.params, state)
+    driven = jax.jit(lambda p, s: decisions.drive(p, s, jnp.zeros(2), 2))(env.params, state)
+    assert bool(driven.info["finishing"])
+    assert jnp.allclose(driven.info["action"], plan.actions[0]) and float(driven.info["action"][1]) < 0.0
+    still = jax.jit(lambda p, s: decisions.drive(p, s, jnp.array([0.3, 0.0]), 2))(env.params.replace(finish=False),
+                                                                                  state)
+    assert not bool(still.info["finishing"]) and jnp.allclose(still.info["action"], jnp.array([0.3, 0.0]))
+
+    finishing = jnp.array([True, False])
+    executed = jnp.stack([plan.actions[0], plan.actions[0]])
+    sac = core.make_algorithm(TrainConfig())
+    own = jnp.array([[0.5, 0.5], [0.5, 0.5]])
+    stored = trainer.executed_actions(sac, finishing, executed, own)
+    assert jnp.allclose(stored[0], plan.actions[0]) and jnp.allclose(stored[1], own[1])
+    dqn_cfg = TrainConfig(algo="dqn", sac=None, dqn=DQNConfig())
+    dqn = core.make_algorithm(dqn_cfg)
+    stored = trainer.executed_actions(dqn, finishing, executed, jnp.array([7, 7], jnp.int32))
+    assert stored.dtype == jnp.int32
+    assert int(stored[0]) == int(action_to_index(dqn_cfg.dqn, plan.actions[0])) and int(stored[1]) == 7
+
+
+def test_training_with_the_finish_stores_the_finish_s_actions():
+    """Curriculum starts 1 m out of the spot: the finish drives most lots at once, and the rows the
+    trainer collects hold its actions there (not the uniform random ones the agent drew)."""
+    import dataclasses
+
+    from jaxpark.agents import core, trainer
+    from jaxpark.agents.config import CurriculumConfig, TrainConfig
+    from jaxpark.env import EnvConfig, make_params
+
+    cfg = TrainConfig(hidden=(8,), num_envs=8, batch_size=8, buffer_size=64, learning_starts=1000,
+                      env=EnvConfig(n_rays=8, grid_size=1, lidar_noise=0.0, finish="reeds_shepp"),
+                      curriculum=CurriculumConfig(walk_min=1.0, walk_max=1.0, p_generator_min=0.0, p_generator_max=0.0))
+    algo, params = core.make_algorithm(cfg), make_params(cfg.env)
+    ts = trainer.init_state(cfg, algo, params, jax.random.PRNGKey(0))
+    step = jax.jit(lambda ts, k: trainer.collect(cfg, algo, params, ts, k))
+    ts, _ = step(ts, jax.random.PRNGKey(1))               # every lot starts (the restart is not stored)
+    nxt, rows = step(ts, jax.random.PRNGKey(2))
+    fin = nxt.env_states.info["finishing"]
+    assert int(fin.sum()) >= 4
+    assert jnp.allclose(rows["action"][fin], nxt.env_states.info["action"][fin])
+    uniform, _ = algo.explore(ts.agent, ts.env_states.obs, jax.random.PRNGKey(2), jnp.array(True))
+    assert jnp.allclose(rows["action"][~fin], uniform[~fin])
+    assert not jnp.allclose(rows["action"][fin], uniform[fin])
+    # Without the finish the rows keep the agent's actions.
+    off = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, finish="none"))
+    p_off = make_params(off.env)
+    _, rows_off = jax.jit(lambda ts, k: trainer.collect(off, algo, p_off, ts, k))(ts, jax.random.PRNGKey(2))
+    assert jnp.allclose(rows_off["action"], uniform)

@@ -9,7 +9,8 @@ One *iteration* is one collection step on ``num_envs`` vmapped lots followed by
    lot that was done from the curriculum's reset distribution (:func:`jaxpark.agents.curriculum.reset_fn`,
    fresh lots when the curriculum is off);
 3. the transition goes into the replay buffer (a restart is stored with ``valid = False`` and
-   never learnt from); the episode counters and the curriculum level are updated;
+   never learnt from; where the Reeds-Shepp finish drove, ``env.finish``, with the action it
+   drove, :func:`executed_actions`, so training with the finish in the loop learns from it); the episode counters and the curriculum level are updated;
 4. ``updates_per_step`` batches (:func:`mixed_batch`: replay rows, m-step ones with ``n_step >
    1``, and a share of demonstration rows) each make one ``algo.update``.
 
@@ -177,6 +178,8 @@ def collect(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: Trainin
 
     demos = ts.demos if cur.enabled and config.demos.starts else None
     nxt, tag = sharding.over_lots(step_lots, mesh, replicated=(2, 3))(states, env_action, ts.level, demos)
+    if params.finish:   # where the Reeds-Shepp finish drove, the replay learns the action it drove
+        stored_action = executed_actions(algo, nxt.info["finishing"], nxt.info["action"], stored_action)
     valid = ~states.done
     rows = {"obs": states.obs, "action": stored_action, "reward": nxt.reward, "next_obs": nxt.obs,
             "terminated": nxt.info["terminated"], "valid": valid}
@@ -198,6 +201,15 @@ def collect(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: Trainin
     ts = ts.replace(env_states=nxt, episode_return=ep_return, episode_tag=ep_tag, level=level, walk_ema=walk_ema,
                     stats=stats)
     return ts, rows
+
+
+def executed_actions(algo: Algorithm, finishing, executed, stored):
+    """The actions the replay stores: ``executed`` (``f32[N, 2]``, the first step a decision
+    drove; mapped onto the algorithm's action set as its demonstrations are, DQN: the nearest grid
+    index) where ``finishing`` (``bool[N]``), else the algorithm's own ``stored`` ones."""
+    store = algo.demo_actions[1] if algo.demo_actions is not None else (lambda a: a)
+    mine = store(executed).astype(stored.dtype)
+    return jnp.where(finishing.reshape(finishing.shape + (1,) * (stored.ndim - 1)), mine, stored)
 
 
 def _updates(config: TrainConfig, algo: Algorithm, agent, batches, key):
@@ -337,5 +349,5 @@ def make_train(config: TrainConfig, demos=None) -> Callable:
 
 
 __all__ = ["STAT_KEYS", "TrainingState", "Trainer", "training_mesh", "state_shardings", "constrain_state", "make_trainer", "make_train", "init_state", "iteration",
-           "collect", "run_iterations", "pretrain", "mixed_batch", "replay_batch", "bc_weight", "demo_rows",
+           "collect", "executed_actions", "run_iterations", "pretrain", "mixed_batch", "replay_batch", "bc_weight", "demo_rows",
            "iterations_per_chunk"]
