@@ -649,8 +649,9 @@ def _run(args, stop: _Stop) -> int:
     _current["run"] = run
     if not run.main:      # process 0 speaks for the run; the others keep only their warnings and errors
         sys.stdout = open(os.devnull, "w")
-    print(f"devices: {sharding.describe(mesh)}; {cfg.num_envs} lots and batches of {cfg.batch_size} rows "
-          f"split over them", flush=True)
+    split = (f"; {cfg.num_envs} lots and batches of {cfg.batch_size} rows split over them"
+             if sharding.mesh_size(mesh) > 1 else "")
+    print(f"devices: {sharding.describe(mesh)}{split}", flush=True)
 
     import jax
 
