@@ -87,8 +87,7 @@ def divides(n: int, mesh: Mesh) -> bool:
 
 def lots_spec(leaf, axis: int = 0) -> PartitionSpec:
     """The spec of a leaf whose axis ``axis`` is the lots (replicated when it has no such axis)."""
-    ndim = np.ndim(leaf) if not hasattr(leaf, "ndim") else leaf.ndim
-    if ndim <= axis:
+    if np.ndim(leaf) <= axis:
         return PartitionSpec()
     return PartitionSpec(*([None] * axis), AXIS)
 

@@ -296,7 +296,9 @@ def open_run(args, cfg, out: str) -> Run:
         os.makedirs(out, exist_ok=True)
     except OSError as e:
         raise Refused(f"cannot create the output directory {out}: {e.strerror or e}") from None
-    run = Run(cfg=cfg, out=out, main=_is_main())
+    from jaxpark.sharding import is_main_process
+
+    run = Run(cfg=cfg, out=out, main=is_main_process())
     try:
         run.ckpt = Checkpointer(run.path("checkpoints"), cfg.keep_checkpoints, read_only=not run.main)
         if run.main:
@@ -603,12 +605,6 @@ def finish(run: Run, ts, interrupted: bool) -> int:
     print(f"{'interrupted' if interrupted else 'finished'} at env step {int(ts.step)} after {run.wall():.0f} s; "
           f"checkpoint in {run.ckpt.directory}; policy in {path}", flush=True)
     return 0
-
-
-def _is_main() -> bool:
-    import jax
-
-    return jax.process_index() == 0
 
 
 def start_processes(args) -> None:
