@@ -63,14 +63,20 @@ def _pose(state: State):
 def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
     """:func:`drive`, also returning the pose after each held step: ``(state, poses f32[repeat,
     5], taken bool[repeat])``; ``taken[k]`` is False for the steps after the episode ended."""
-    action, shielded = shielded_action(params, state, action, repeat)
-    actions = jnp.broadcast_to(action, (repeat, 2))
-    finishing = jnp.zeros((), bool)
     if params.finish:  # a clear Reeds-Shepp path to the spot takes the decision over
         plan = plan_finish(params, state, repeat)
         finishing = plan.found
-        actions = jnp.where(finishing, plan.actions, actions)
-        shielded = shielded & ~finishing
+        # The shield judges the policy's action only when the finish does not drive (a real
+        # branch when one lot is driven; under vmap both sides run).
+        action, shielded = jax.lax.cond(
+            finishing, lambda: (jnp.asarray(action, jnp.float32), jnp.zeros((), bool)),
+            lambda: tuple(jnp.asarray(x, t) for x, t in zip(shielded_action(params, state, action, repeat),
+                                                             (jnp.float32, bool))))
+        actions = jnp.where(finishing, plan.actions, jnp.broadcast_to(action, (repeat, 2)))
+    else:
+        action, shielded = shielded_action(params, state, action, repeat)
+        actions = jnp.broadcast_to(action, (repeat, 2))
+        finishing = jnp.zeros((), bool)
     first = advance(params, state, actions[0])
     poses, taken = _pose(first)[None], jnp.ones((1,), bool)
     if repeat > 1:
@@ -244,6 +250,19 @@ def case_keys(seed: int, n: int):
     return jax.random.split(jax.random.PRNGKey(seed), n)
 
 
+def _vmap_lots(fn: Callable, n: int) -> Callable:
+    """``jax.vmap(fn)`` over ``n`` lots; for one lot ``fn`` itself under a leading axis of 1, so
+    that its ``lax.cond`` branches stay real branches (the finish's search, the shield) instead
+    of both running, as they do under ``vmap``."""
+    if n > 1:
+        return jax.vmap(fn)
+
+    def one_lot(*args):
+        return jax.tree_util.tree_map(lambda x: x[None], fn(*jax.tree_util.tree_map(lambda x: x[0], args)))
+
+    return one_lot
+
+
 def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], action_repeat: int = 1, seed: int = 0,
                   batch: int = 256, timing: dict | None = None, mesh=None) -> Iterator[tuple[int, Case, dict]]:
     """Yields ``(index, case, rows)`` for every case: ``rows`` is the case's :func:`make_rollout`
@@ -263,10 +282,11 @@ def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], ac
         mesh = sharding.single_device_mesh(mesh)
     capacity = common_capacity(cases)
     padded = [pad_case(c.strip(), *capacity) for c in cases]   # one shape compiles, whatever the batch
-    runner = jax.jit(sharding.over_lots(jax.vmap(make_rollout(params, policy, action_repeat=action_repeat)), mesh))
     keys = case_keys(seed, len(cases))
     n_dev = sharding.mesh_size(mesh)
     size = -(-min(batch, len(cases)) // n_dev) * n_dev
+    rollout_lots = _vmap_lots(make_rollout(params, policy, action_repeat=action_repeat), size // n_dev)
+    runner = jax.jit(sharding.over_lots(rollout_lots, mesh))
     compile_s, run_s = 0.0, 0.0
     for lo in range(0, len(cases), size):
         chunk = cases[lo:lo + size]

@@ -42,6 +42,8 @@ RADIUS_SCALE = 1.05
 CHECK_STEP = 0.1
 #: Metres by which predicted moving obstacles are inflated on every side.
 PEDESTRIAN_MARGIN = 0.25
+#: m: a lot whose shortest path is longer than ``finish_reach`` by more than this is not searched.
+SHORTEST_SLACK = 1e-3
 
 
 class FinishPlan(NamedTuple):
@@ -67,41 +69,60 @@ def parked_pose(car, spot):
     return jnp.stack([x, y, spot[2]])
 
 
-def _static_clear(case, feet, mask):
+def _static_clear(case, feet, mask, static_trig=None):
     """``bool[...]``: no footprint ``[..., n, 5]`` of the ``mask``-ed samples leaves the lot or
-    overlaps a static box or polygon."""
+    overlaps a static box or polygon (``static_trig``: the boxes' cached cos and sin)."""
     wall = geometry.box_outside_lot(feet, case.lot[0], case.lot[1])
-    hit = geometry.overlaps_static(feet, *case.static_obstacles())
+    hit = geometry.overlaps_static(feet, *case.static_obstacles(), box_trig=static_trig)
     return ~jnp.any((wall | hit) & mask, axis=-1)
 
 
-def _moving_clear(case, moving, feet, active, dt):
-    """``bool[]``: the footprints ``[n, 5]`` at steps ``1..n`` (``active`` ones) meet none of the
-    moving boxes ``f32[M, 7]`` as the pedestrian model moves them (yielding to the car on its
-    way)."""
+def _moving_clear(case, moving, feet, n_active, dt, trig=None):
+    """``bool[]``: the footprints ``[n, 5]`` at steps ``1..n_active`` meet none of the moving
+    boxes ``f32[M, 7]`` as the pedestrian model moves them (yielding to the car on its way).
+
+    A loop over the path's own steps that stops at the first meeting (pedestrians do not
+    interact, so the steps after the path ends cannot change the answer); ``trig``: the cached
+    ``(static, moving)`` cos and sin of the boxes' headings."""
     static = case.static_obstacles()
+    moving_trig = None if trig is None else trig[1]
 
-    def step(m, foot):
-        m = move_obstacles(m, case.lot, dt, static, foot)
-        return m, m[:, :5]
+    def go_on(carry):
+        i, _, hit = carry
+        return (i < n_active) & ~hit
 
-    _, boxes = jax.lax.scan(step, moving, feet)                                 # [n, M, 5]
-    boxes = boxes.at[..., 3:5].add(2.0 * PEDESTRIAN_MARGIN)
-    hit = jnp.any(geometry.boxes_overlap(feet[:, None, :], boxes) & case.moving_mask, axis=-1)
-    return ~jnp.any(hit & active)
+    def step(carry):
+        i, m, _ = carry
+        foot = feet[i]
+        m = move_obstacles(m, case.lot, dt, static, foot, trig=trig)
+        grown = m[:, :5].at[:, 3:5].add(2.0 * PEDESTRIAN_MARGIN)
+        hit = jnp.any(geometry.boxes_overlap(foot, grown, trig_b=moving_trig) & case.moving_mask)
+        return i + 1, m, hit
+
+    _, _, hit = jax.lax.while_loop(go_on, step, (jnp.zeros((), jnp.int32), moving, jnp.zeros((), bool)))
+    return ~hit
 
 
 def plan_finish(params, state, repeat: int) -> FinishPlan:
     """The finish of ``state`` (see the module docstring) for a decision of ``repeat`` steps.
 
-    A Reeds-Shepp path is never shorter than the straight line, so lots farther than
-    ``finish_reach`` from the parked pose skip the search (a real branch when one lot is driven,
-    as ``plan`` and Table II do; under ``vmap`` every lot pays for it)."""
+    A Reeds-Shepp path is never shorter than the straight line, and no candidate is shorter
+    than the shortest path, so lots farther than ``finish_reach`` from the parked pose by
+    either measure skip the search (a real branch when one lot is driven, as ``plan`` and
+    Table II do; under ``vmap`` every lot pays for it)."""
     goal = parked_pose(state.case.car, state.case.spot)
-    near = jnp.hypot(state.vehicle.x - goal[0], state.vehicle.y - goal[1]) <= params.finish_reach
+    pose = jnp.stack([state.vehicle.x, state.vehicle.y, state.vehicle.yaw])
+    radius = state.case.car.min_turn_radius * RADIUS_SCALE
     none = FinishPlan(found=jnp.zeros((), bool), actions=jnp.zeros((repeat, 2), jnp.float32),
                       length=jnp.full((), jnp.inf, jnp.float32), candidate=jnp.full((), -1, jnp.int32))
-    return jax.lax.cond(near, lambda _: _search(params, state, repeat), lambda _: none, None)
+
+    def if_close(_):
+        # float32 slack: the shortest length and candidate 0 are computed apart.
+        close = reeds_shepp.shortest_length_jax(pose, goal, radius) <= params.finish_reach + SHORTEST_SLACK
+        return jax.lax.cond(close, lambda _: _search(params, state, repeat), lambda _: none, None)
+
+    near = jnp.hypot(pose[0] - goal[0], pose[1] - goal[1]) <= params.finish_reach
+    return jax.lax.cond(near, if_close, lambda _: none, None)
 
 
 def _search(params, state, repeat: int) -> FinishPlan:
@@ -117,7 +138,9 @@ def _search(params, state, repeat: int) -> FinishPlan:
     samples = reeds_shepp.sample_paths_jax(pose, cand.types, cand.lengths, radius, CHECK_STEP, n_check)
     feet = car.footprint(samples.pose[..., 0], samples.pose[..., 1], samples.pose[..., 2])
     feet = feet.at[..., 3:5].add(2.0 * params.finish_margin)
-    clear = in_reach & _static_clear(case, feet, samples.mask)
+    static_trig = None if state.box_trig is None else state.box_trig[:, :case.obstacles.shape[0]]
+    moving_trig = None if state.box_trig is None else state.box_trig[:, case.obstacles.shape[0]:]
+    clear = in_reach & _static_clear(case, feet, samples.mask, static_trig)
 
     n_steps = params.finish_steps
     max_curvature = jnp.tan(car.max_steer) / car.wheelbase
@@ -130,7 +153,8 @@ def _search(params, state, repeat: int) -> FinishPlan:
         ok = plan.feasible
         if state.moving.shape[0]:  # a pedestrian predicted on the path: no finish this decision
             drive_feet = car.footprint(plan.pose[:, 0], plan.pose[:, 1], plan.pose[:, 2])
-            ok = ok & _moving_clear(case, state.moving, drive_feet, plan.active, params.dt)
+            trig = None if state.box_trig is None else (static_trig, moving_trig)
+            ok = ok & _moving_clear(case, state.moving, drive_feet, plan.n_active, params.dt, trig)
         steer = plan.steer[:repeat] / car.max_steer
         throttle = plan.accel[:repeat] / params.max_accel
         return ok, jnp.clip(jnp.stack([steer, throttle], axis=-1), -1.0, 1.0)

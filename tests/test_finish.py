@@ -156,3 +156,94 @@ def test_training_with_the_finish_stores_the_finish_s_actions():
     p_off = make_params(off.env)
     _, rows_off = jax.jit(lambda ts, k: trainer.collect(off, algo, p_off, ts, k))(ts, jax.random.PRNGKey(2))
     assert jnp.allclose(rows_off["action"], uniform)
+
+
+def _near_spot_states(env, n, seed=0):
+    """Lots of ``env`` with the car put 1-6 m from its parked pose (random bearing, heading
+    within 0.3 rad of the spot's): where the finish searches."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        s = env.reset(jax.random.key(seed * 1000 + i))
+        goal = np.asarray(finish.parked_pose(s.case.car, s.case.spot))
+        d, a = rng.uniform(1.0, 6.0), rng.uniform(-np.pi, np.pi)
+        v = s.vehicle.replace(x=jnp.float32(goal[0] + d * np.cos(a)), y=jnp.float32(goal[1] + d * np.sin(a)),
+                              yaw=jnp.float32(goal[2] + rng.uniform(-0.3, 0.3)))
+        out.append(s.replace(vehicle=v))
+    return out
+
+
+def test_the_moving_check_stops_early_and_agrees_with_a_sweep_of_every_step():
+    """``_moving_clear`` loops over the path's own steps and stops at the first meeting; a
+    reference sweeps all ``finish_steps`` with ``lax.scan`` and the plain pedestrian model (no
+    cached trig) and counts meetings on the active steps only. They agree on every lot, clear
+    or not (in every other lot a pedestrian is put halfway along the path)."""
+    from jaxpark import reeds_shepp
+    from jaxpark.pedestrians import move_obstacles
+
+    env = jaxpark.make("mixed", lidar_noise=0.0, n_rays=8, grid_size=1, finish="reeds_shepp")
+    p = env.params
+
+    def reference(s, feet, active):
+        static = s.case.static_obstacles()
+
+        def step(m, foot):
+            m = move_obstacles(m, s.case.lot, p.dt, static, foot)
+            return m, m[:, :5]
+
+        _, boxes = jax.lax.scan(step, s.moving, feet)
+        boxes = boxes.at[..., 3:5].add(2.0 * finish.PEDESTRIAN_MARGIN)
+        hit = jnp.any(geometry_overlap(feet[:, None, :], boxes) & s.case.moving_mask, axis=-1)
+        return ~jnp.any(hit & active)
+
+    from jaxpark.geometry import boxes_overlap as geometry_overlap
+
+    @jax.jit
+    def both(s, block):
+        car = s.case.car
+        pose = jnp.stack([s.vehicle.x, s.vehicle.y, s.vehicle.yaw])
+        goal = finish.parked_pose(car, s.case.spot)
+        radius = car.min_turn_radius * finish.RADIUS_SCALE
+        cand = reeds_shepp.candidate_paths_jax(pose, goal, radius, 1)
+        plan = reeds_shepp.path_controls_jax(pose, cand.types[0], cand.lengths[0], radius, car.wheelbase,
+                                             p.max_speed, p.max_accel, p.dt, p.finish_steps, v0=s.vehicle.v,
+                                             max_curvature=jnp.tan(car.max_steer) / car.wheelbase)
+        feet = car.footprint(plan.pose[:, 0], plan.pose[:, 1], plan.pose[:, 2])
+        # Every other lot: the first pedestrian starts, walking slowly, where the path is halfway.
+        halfway = feet[jnp.maximum(plan.n_active // 2, 0), :2]
+        placed = s.moving.at[0, 0:2].set(halfway).at[0, 5:7].set(jnp.array([0.2, -0.1]))
+        s = s.replace(moving=jnp.where(block, placed, s.moving),
+                      case=s.case.replace(moving_mask=s.case.moving_mask.at[0].set(block | s.case.moving_mask[0])))
+        n = s.case.obstacles.shape[0]
+        fast = finish._moving_clear(s.case, s.moving, feet, plan.n_active, p.dt,
+                                    (s.box_trig[:, :n], s.box_trig[:, n:]))
+        prefix = jnp.all(plan.active == (jnp.arange(plan.active.shape[0]) < plan.n_active))
+        return fast, reference(s, feet, plan.active), prefix
+
+    verdicts = []
+    for i, s in enumerate(_near_spot_states(env, 48, seed=3)):
+        fast, ref, prefix = both(s, i % 2 == 1)
+        assert bool(prefix), "a path's active steps are not a prefix"
+        assert bool(fast) == bool(ref)
+        verdicts.append(bool(fast))
+    assert 5 <= sum(verdicts) <= 43
+
+
+def test_planning_one_lot_takes_real_branches_and_gives_what_the_batch_gives():
+    """``rollout_cases`` runs a batch of one lot without ``vmap`` (so the finish's search and the
+    shield are skipped where they do not apply); its rows equal those of the same case planned
+    in a vmapped batch beside another (floats up to rounding: XLA fuses the two programs
+    differently)."""
+    import numpy as np
+
+    env = jaxpark.make("mixed", lidar_noise=0.0, n_rays=8, grid_size=1, finish="reeds_shepp", shield=True)
+    cases = jaxpark.sample_cases("mixed", 2, 5)
+    towards_spot = lambda obs: jnp.array([0.0, -0.3])
+    one = [rows for _, _, rows in decisions.rollout_cases(env.params, towards_spot, cases[:1], 2, 0, batch=1)]
+    two = [rows for _, _, rows in decisions.rollout_cases(env.params, towards_spot, cases, 2, 0, batch=2)]
+    assert len(one) == 1 and len(two) == 2
+    for key, value in one[0].items():
+        if key != "time_s":
+            np.testing.assert_allclose(value, two[0][key], rtol=0, atol=1e-4, err_msg=key)
