@@ -100,4 +100,24 @@ def run_main(main: Callable[..., int], name: str, argv: Sequence[str] | None = N
         return EXIT_INTERRUPTED
 
 
-__all__ = ["EXIT_INTERRUPTED", "catch_early_interrupts", "interrupted_early", "run_main"]
+#: ``--finish`` choices: as the policy was trained, or the Reeds-Shepp finish off or on.
+FINISH_CHOICES = ("policy", "none", "reeds_shepp")
+
+
+def add_finish_argument(parser) -> None:
+    """The learned commands' ``--finish``: whether a checked Reeds-Shepp path drives the car to
+    the spot once one exists (:mod:`jaxpark.finish`)."""
+    parser.add_argument("--finish", choices=FINISH_CHOICES, default="policy",
+                        help="learned methods: the Reeds-Shepp finish as the policy was trained with it "
+                             "(default, recorded in its policy.json), off (none) or on (reeds_shepp)")
+
+
+def finish_overrides(choice: str) -> list[str]:
+    """The env overrides (``KEY=VALUE``) that ``--finish choice`` stands for."""
+    if choice not in FINISH_CHOICES:
+        raise ValueError(f"--finish must be one of {FINISH_CHOICES}, got {choice!r}")
+    return [] if choice == "policy" else [f"finish={choice}"]
+
+
+__all__ = ["EXIT_INTERRUPTED", "FINISH_CHOICES", "catch_early_interrupts", "interrupted_early", "run_main",
+           "add_finish_argument", "finish_overrides"]

@@ -268,7 +268,8 @@ def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], ac
     """Yields ``(index, case, rows)`` for every case: ``rows`` is the case's :func:`make_rollout`
     output (NumPy) plus ``time_s`` (the warm wall time of its batch, divided among its cases),
     with the key of :func:`case_keys`. Cases run ``batch`` at a time in one vmapped call (the
-    last batch padded, so one shape compiles; ``batch=1`` times every case on its own), split
+    last batch padded, so one shape compiles; ``batch=1`` times every case on its own, without
+    ``vmap``, so its ``lax.cond`` branches are real and a case pays only for its own), split
     over the devices of ``mesh`` (default: all local ones, :func:`jaxpark.sharding.local_mesh`;
     a batch is padded to a multiple of their number). With ``timing`` the first batch runs twice
     and ``timing`` receives ``compile_s`` and ``run_s`` (warm seconds in all)."""

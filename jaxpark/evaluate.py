@@ -9,7 +9,8 @@ verify those trajectories too). The JSON (DESIGN.md §7) holds ``n, strict_succe
 loose_success, collision_rate, timeout_rate, mean_steps, per_case[{name, strict, loose,
 collision, steps}]`` plus timing (``compile_s``, ``plan_ms_per_case``). ``--set KEY=VALUE`` deploys the policy in a
 changed env (a stronger safety shield, no sensor noise, ...) without retraining; the overrides
-are recorded in the JSON as ``env_overrides``.
+are recorded in the JSON as ``env_overrides``; ``--finish none|reeds_shepp`` turns the
+Reeds-Shepp finish off or on whatever the policy was trained with (default: as trained).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import json
 import sys
 import time
 
+from jaxpark.cli import add_finish_argument, finish_overrides
 from jaxpark.scenarios import ALL_SCENARIOS
 
 
@@ -35,6 +37,7 @@ def _parser():
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="deploy the policy in a changed env: override a field of its env config (repeatable), "
                         "e.g. --set shield_rays=128; the observation's size cannot change")
+    add_finish_argument(p)
     p.add_argument("--json", default=None, help="write the results here")
     return p
 
@@ -97,7 +100,8 @@ def main(argv=None) -> int:
     from jaxpark.scenarios import sample_cases
 
     try:
-        policy = load_policy(args.policy).with_env(args.set)      # validates the overridden env too
+        overrides = list(args.set) + finish_overrides(args.finish)
+        policy = load_policy(args.policy).with_env(overrides)     # validates the overridden env too
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -121,8 +125,8 @@ def main(argv=None) -> int:
         return 2
     result = evaluate(policy, cases, seed=args.seed, check=check, batch=args.batch)
     result["source"] = args.cases or f"{args.scenario} x {args.episodes} (seed {args.seed})"
-    if args.set:
-        result["env_overrides"] = list(args.set)
+    if overrides:
+        result["env_overrides"] = overrides
     print(json.dumps({k: v for k, v in result.items() if k not in ("per_case", "path_quality")}))
     if result.get("path_quality"):
         print(describe_quality(result["path_quality"]))

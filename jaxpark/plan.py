@@ -34,7 +34,8 @@ Methods:
   driven by the one decision loop (:mod:`jaxpark.planners.dispatch`), compiled once for the
   whole file, case ``i`` with the noise key of ``evaluate`` (so ``plan`` and ``evaluate --cases``
   agree case for case for the same ``--seed``); ``--set key=value`` overrides fields of the
-  policy's ``EnvConfig`` (e.g. ``max_steps=500``).
+  policy's ``EnvConfig`` (e.g. ``max_steps=500``); ``--finish none|reeds_shepp`` turns the
+  Reeds-Shepp finish off or on (default: as the policy was trained).
 
 Exit status: 0 on success (whatever the planning results), 2 on a usage error, a bad case file
 (the message names the file, case and field), a bad config or an unloadable policy.
@@ -48,6 +49,7 @@ import os
 import re
 import sys
 
+from jaxpark.cli import add_finish_argument, finish_overrides
 from jaxpark.planners.dispatch import LEARNED, METHODS
 
 
@@ -64,6 +66,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="config override (repeatable): Hybrid A* keys, or EnvConfig keys for learned methods")
     p.add_argument("--seed", type=int, default=12345,
                    help="seed of the sensor noise (learned methods; the same default and keys as evaluate)")
+    add_finish_argument(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -114,6 +117,8 @@ def main(argv=None) -> int:
         parser.error("--policy is only for the learned methods (sac, dqn, ddqn)")
     if args.method in LEARNED and args.config:
         parser.error("--config is the Hybrid A* config; for a learned policy use --set KEY=VALUE on its EnvConfig")
+    if args.method == "hybrid_astar" and args.finish != "policy":
+        parser.error("--finish is only for the learned methods (Hybrid A* plans all the way to the spot)")
 
     from tqdm import tqdm
 
@@ -140,7 +145,8 @@ def main(argv=None) -> int:
         if args.method == "hybrid_astar":
             planner = make_planner("hybrid_astar", config=args.config, overrides=args.overrides)
         else:
-            planner = make_planner(args.method, policy=args.policy, overrides=args.overrides, seed=args.seed)
+            planner = make_planner(args.method, policy=args.policy, overrides=args.overrides + finish_overrides(args.finish),
+                                   seed=args.seed)
             got = getattr(planner.policy, "method", args.method)
             if got and got != args.method:
                 print(f"warning: {args.policy} holds a {got!r} policy, run as --method {args.method}", file=sys.stderr)

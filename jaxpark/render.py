@@ -754,7 +754,8 @@ def _run_label(path: str) -> str:
 # ---------------------------------------------------------------------------------------------
 # The command line.
 
-def _plan(cases: list[Case], method: str, policy: str | None, hybrid_config: str | None, seed: int) -> list[Trajectory]:
+def _plan(cases: list[Case], method: str, policy: str | None, hybrid_config: str | None, seed: int,
+          finish: str = "policy") -> list[Trajectory]:
     """The trajectories of ``method`` on ``cases``, planned by the one planner interface
     (:func:`jaxpark.planners.dispatch.make_planner`), as ``python -m jaxpark.plan`` plans them."""
     from jaxpark.planners.dispatch import make_planner
@@ -762,7 +763,9 @@ def _plan(cases: list[Case], method: str, policy: str | None, hybrid_config: str
     if method == "hybrid_astar":
         planner = make_planner(method, config=hybrid_config)
     else:
-        planner = make_planner(method, policy=policy, seed=seed)
+        from jaxpark.cli import finish_overrides
+
+        planner = make_planner(method, policy=policy, seed=seed, overrides=finish_overrides(finish))
         got = getattr(planner.policy, "method", method)
         if got and got != method:
             warnings.warn(f"{policy} holds a {got!r} policy, drawn as --method {method}")
@@ -887,6 +890,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--max-cases", type=int, default=6, help="at most this many cases when --case is omitted (default 6)")
     parser.add_argument("--method", choices=METHODS, help="plan the trajectories with this method")
     parser.add_argument("--policy", metavar="DIR", help="trained policy directory for a learned --method")
+    from jaxpark.cli import add_finish_argument
+
+    add_finish_argument(parser)
     parser.add_argument("--hybrid-config", metavar="YAML",
                         help="Hybrid A* config (default: configs/hybrid_astar.yaml when present, else the planner's defaults)")
     parser.add_argument("--seed", type=int, default=12345,
@@ -925,6 +931,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("--policy is only for the learned methods (sac, dqn, ddqn)")
         if args.hybrid_config and args.method != "hybrid_astar":
             parser.error("--hybrid-config needs --method hybrid_astar")
+        if args.finish != "policy" and args.method not in LEARNED:
+            parser.error("--finish needs a learned --method (sac, dqn, ddqn)")
         if args.max_cases < 1:
             parser.error("--max-cases must be at least 1")
         all_cases = load_cases(args.cases)
@@ -935,7 +943,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         trajectories: list[Trajectory | None] = [None] * len(cases)
         if args.method:
             t0 = time.perf_counter()
-            trajectories = _plan(cases, args.method, args.policy, args.hybrid_config, args.seed)
+            trajectories = _plan(cases, args.method, args.policy, args.hybrid_config, args.seed, args.finish)
             print(f"planned {len(cases)} case(s) with {args.method} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
         elif args.trajectory:
             trajectories, method = _trajectories_from(args.trajectory, cases)

@@ -210,6 +210,34 @@ def test_evaluate_deploys_a_policy_in_a_changed_env(run_dir, tmp_path, capsys):
     assert "shield_rays must be 0 or a multiple of n_rays" in capsys.readouterr().err
 
 
+def test_finish_flag_turns_the_finish_on_and_off(run_dir, tmp_path, capsys):
+    """``--finish`` of evaluate, plan and render: the default keeps what the policy was trained
+    with (no override), ``reeds_shepp`` / ``none`` override it and are recorded; a bad choice, or
+    ``--finish`` for Hybrid A*, is a usage error."""
+    from jaxpark import evaluate, plan, render
+    policy = str(run_dir / "out" / "policy")
+    js = tmp_path / "eval.json"
+    base = ["--policy", policy, "--scenario", "perpendicular", "--episodes", "2", "--json", str(js)]
+    assert evaluate.main(base) == 0
+    assert "env_overrides" not in json.loads(js.read_text())
+    assert evaluate.main(base + ["--finish", "reeds_shepp"]) == 0
+    assert json.loads(js.read_text())["env_overrides"] == ["finish=reeds_shepp"]
+    with pytest.raises(SystemExit) as exit_:
+        evaluate.main(base + ["--finish", "always"])
+    assert exit_.value.code == 2 and "--finish" in capsys.readouterr().err
+    cases = tmp_path / "cases.json"
+    from jaxpark import make_cases
+    assert make_cases.main(["--scenario", "perpendicular", "-n", "1", "--seed", "3", "--out", str(cases)]) == 0
+    out = tmp_path / "plans"
+    assert plan.main(["--method", "sac", "--policy", policy, "--cases", str(cases), "--out", str(out),
+                      "--finish", "reeds_shepp", "--no-progress"]) == 0
+    for tool, args in ((plan, ["--method", "hybrid_astar", "--cases", str(cases), "--out", str(out)]),
+                       (render, ["--method", "hybrid_astar", "--cases", str(cases), "--out", str(tmp_path / "a.png")])):
+        with pytest.raises(SystemExit) as exit_:
+            tool.main(args + ["--finish", "none"])
+        assert exit_.value.code == 2 and "--finish" in capsys.readouterr().err
+
+
 def test_train_with_demonstrations_resumes(tmp_path, capsys):
     """A tiny run with Hybrid A* demonstrations and two-step decisions: planning statistics,
     pretraining, a resume that restores the demonstration buffer from the checkpoint, and an
