@@ -22,8 +22,9 @@ Methods:
   actions, the policy's own ``EnvConfig``; no auto-reset) until it parks, collides or runs out of
   ``max_steps``. The rollout is compiled once first (``compile_s``, reported apart), then every
   case is timed on its own with ``block_until_ready``. A method whose policy directory is
-  missing is skipped with a warning. ``sac+finish`` (``dqn+finish``, ``ddqn+finish``) is the
-  same policy deployed with the Reeds-Shepp finish (``finish=reeds_shepp``, :mod:`jaxpark.finish`).
+  missing is skipped with a warning. ``sac`` is the policy on its own (``finish=none``, even for
+  a policy trained with the finish) and ``sac+finish`` (``dqn+finish``, ``ddqn+finish``) the same
+  policy with the Reeds-Shepp finish (``finish=reeds_shepp``, :mod:`jaxpark.finish`).
 
 ``--batched`` also plans all cases of a scenario in one vmapped, jitted call
 (:func:`jaxpark.decisions.rollout_cases` with the whole group as one batch) and reports cases per second.
@@ -161,10 +162,9 @@ def _policies_module():
 
 def load_learned(policy_dir: str, method: str, max_steps: int | None, finish: bool = False):
     """A policy directory's policy (its own ``EnvConfig``, ``max_steps`` overridden when given;
-    deployed with the Reeds-Shepp finish when ``finish``)."""
+    deployed with the Reeds-Shepp finish when ``finish``, without it otherwise)."""
     policy = _policies_module().load_policy(policy_dir)
-    if finish:
-        policy = policy.with_env(["finish=reeds_shepp"])
+    policy = policy.with_env(["finish=reeds_shepp" if finish else "finish=none"])
     got = getattr(policy, "method", method)
     if got != method:
         warnings.warn(f"{policy_dir} holds a {got!r} policy, benchmarked under {method!r}")

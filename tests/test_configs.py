@@ -20,6 +20,13 @@ BEFORE = json.load(open(os.path.join(os.path.dirname(__file__), "data", "configs
 #: used another value, no measurement backs them).
 SAC_KEYS = ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "target_entropy", "tau", "policy_avg")
 REMOVED = ("time_limit_s", "curriculum.level_init", "dqn.double", "dqn.eps_schedule", "dqn.target_update", "dqn.loss")
+#: Configs retrained since the restructure, and the keys their new recipe changed (issue 19: the
+#: Reeds-Shepp finish in the loop under the 128-ray shield; docs/results.md §12).
+FINISH_AND_SHIELD = {"env.finish": "reeds_shepp", "env.lidar_rays": 128, "env.lidar_reduce": "min", "env.shield": True,
+                     "env.shield_rays": 128, "env.shield_margin": 0.06, "env.shield_substitute": "nearest",
+                     "env.reward.shield": 0.1}
+RETRAINED = {"sac_perpendicular": {"total_steps": 3276800, **FINISH_AND_SHIELD},
+             "sac_parallel": {"total_steps": 3555328, **FINISH_AND_SHIELD}}
 
 
 def _flat(d, prefix=""):
@@ -59,13 +66,15 @@ def test_config_equals_its_recipe_before_the_groups(name):
     old = BEFORE[name]
     new = _flat(json.loads(json.dumps(to_dict(load_config(TrainConfig, os.path.join(ROOT, "configs", f"{name}.yaml"))))))
     moved = {_new_key(old["algo"], k): v for k, v in old.items() if _new_key(old["algo"], k) is not None}
+    retrained = RETRAINED.get(name, {})
+    moved = {**moved, **retrained}
     assert {k: new.get(k, "<missing>") for k in moved} == moved
-    # The new keys: the planner's node budget, the Reeds-Shepp finish (off: "none"), and the
-    # devices the run is split over (all: the same run on any number of them).
-    assert set(new) - set(moved) == {"demos.max_expansions", "env.finish", "env.finish_reach", "env.finish_margin",
-                                     "env.finish_candidates", "devices"}
+    # The new keys: the planner's node budget, the Reeds-Shepp finish (off: "none" unless
+    # retrained with it), and the devices the run is split over (all: the same run on any number).
+    assert set(new) - set(moved) == {"demos.max_expansions", "env.finish_reach", "env.finish_margin",
+                                     "env.finish_candidates", "devices"} | ({"env.finish"} - set(retrained))
     assert new["devices"] == 0
-    assert new["env.finish"] == "none"
+    assert new["env.finish"] == retrained.get("env.finish", "none")
 
 
 def test_sac_mixed_recipe():

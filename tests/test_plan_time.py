@@ -40,6 +40,13 @@ class StandInPolicy:
     def act(self, obs):
         return jnp.array([0.3, 0.5]) + 0.0 * obs[:2]
 
+    def with_env(self, overrides):
+        """As jaxpark.policies.Policy.with_env, for the ``finish=...`` the benchmark sets."""
+        import dataclasses
+        out = StandInPolicy(self.method)
+        out.env_config = dataclasses.replace(self.env_config, **dict(o.split("=", 1) for o in overrides))
+        return out
+
 
 def _has_hybrid_astar():
     try:
