@@ -4,7 +4,9 @@
                                        [--out-dir runs/peer_trainers] [--json benchmarks/results/peer_trainers.json]
 
 Every trainer gets the same scenario and env settings (those of ``configs/sac_perpendicular.yaml``:
-perpendicular, 32 LiDAR rays, no occupancy grid, each action held 2 dt steps), the same
+perpendicular, 32 LiDAR rays, no occupancy grid, each action held 2 dt steps; since 2026-12-17
+also the 128-ray shield and the Reeds-Shepp finish, which the adapters apply too, while
+docs/results.md §13 was measured without them), the same
 wall-clock budget from its process launch (imports, compiles, demonstration planning all
 inside), one after another on this machine, and the same evaluation afterwards: strict success
 of its deterministic policy on the same fresh lots (``sample_cases(scenario, episodes,

@@ -12,8 +12,8 @@ Progress (mean return and strict success of the episodes finished in each update
 from inside the scan with ``jax.debug.callback``.
 
 The env is :class:`jaxpark.adapters.gymnax.ParkingGymnax` on the perpendicular scenario with
-the settings of ``configs/sac_perpendicular.yaml`` (32 rays, no occupancy grid, each action held
-2 dt steps). It is a demonstration that gymnax-style code runs on jaxpark unchanged, not a
+the sensors of ``configs/sac_perpendicular.yaml`` (32 rays, no occupancy grid, each action held
+2 dt steps; no shield and no finish). It is a demonstration that gymnax-style code runs on jaxpark unchanged, not a
 recipe that parks: jaxpark's SAC needs demonstrations and a curriculum to park at all
 (docs/results.md), and plain PPO for a few minutes gets neither.
 """

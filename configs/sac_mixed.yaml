@@ -1,12 +1,16 @@
-# SAC on the mixed scenario (bays and curbs, pillars, sometimes pedestrians).
+# SAC on the mixed scenario (bays and curbs, pillars, sometimes pedestrians), trained with the
+# Reeds-Shepp finish in the loop and the paper's two sensors (docs/results.md §12).
 base: sac.yaml
-total_steps: 7768320            # the env steps the shipped policies/sac_mixed reached
+total_steps: 2758080            # the env steps the shipped policies/sac_mixed reached (18.5 min)
 action_repeat: 3                # one decision every 0.3 s
 n_step: 3                       # 3-step replay targets
 sac:
   policy_avg: 0.0001            # evaluate and ship a Polyak average of the actor
 env:
   scenario: mixed
+  finish: reeds_shepp           # a checked Reeds-Shepp path drives the car in once one is clear
+  grid_size: 8                  # the occupancy-grid camera: 8 x 8 cells of 1.5 m around the car
+  grid_cell: 1.5
   lidar_rays: 128               # cast 128 rays, observe them as 32 sector minima
   lidar_reduce: min
   shield: true                  # LiDAR safety shield over all 128 rays, 6 cm margin

@@ -1,10 +1,13 @@
 # SAC on the perpendicular scenario (the default of `python -m jaxpark.train`), trained with the
-# Reeds-Shepp finish in the loop and the 128-ray safety shield (docs/results.md §12).
+# Reeds-Shepp finish in the loop, the 128-ray safety shield and the paper's two sensors
+# (docs/results.md §12).
 base: sac.yaml
-total_steps: 3276800            # the env steps the shipped policies/sac_perpendicular reached (22 min)
+total_steps: 3080192            # the env steps the shipped policies/sac_perpendicular reached (20 min)
 env:
   scenario: perpendicular
   finish: reeds_shepp           # a checked Reeds-Shepp path drives the car in once one is clear
+  grid_size: 8                  # the occupancy-grid camera: 8 x 8 cells of 1.5 m around the car
+  grid_cell: 1.5
   lidar_rays: 128               # cast 128 rays, observe them as 32 sector minima
   lidar_reduce: min
   shield: true                  # LiDAR safety shield over all 128 rays, 6 cm margin

@@ -21,12 +21,14 @@ BEFORE = json.load(open(os.path.join(os.path.dirname(__file__), "data", "configs
 SAC_KEYS = ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "target_entropy", "tau", "policy_avg")
 REMOVED = ("time_limit_s", "curriculum.level_init", "dqn.double", "dqn.eps_schedule", "dqn.target_update", "dqn.loss")
 #: Configs retrained since the restructure, and the keys their new recipe changed (issue 19: the
-#: Reeds-Shepp finish in the loop under the 128-ray shield; docs/results.md §12).
+#: Reeds-Shepp finish in the loop, under the 128-ray shield or with the occupancy grid; results §12).
 FINISH_AND_SHIELD = {"env.finish": "reeds_shepp", "env.lidar_rays": 128, "env.lidar_reduce": "min", "env.shield": True,
                      "env.shield_rays": 128, "env.shield_margin": 0.06, "env.shield_substitute": "nearest",
                      "env.reward.shield": 0.1}
-RETRAINED = {"sac_perpendicular": {"total_steps": 3276800, **FINISH_AND_SHIELD},
-             "sac_parallel": {"total_steps": 3555328, **FINISH_AND_SHIELD}}
+GRID = {"env.grid_size": 8, "env.grid_cell": 1.5}
+RETRAINED = {"sac_perpendicular": {"total_steps": 3080192, **FINISH_AND_SHIELD, **GRID},
+             "sac_parallel": {"total_steps": 3162112, **FINISH_AND_SHIELD, **GRID},
+             "sac_mixed": {"total_steps": 2758080, "env.finish": "reeds_shepp", **GRID}}
 
 
 def _flat(d, prefix=""):
@@ -81,4 +83,5 @@ def test_sac_mixed_recipe():
     cfg = load_config(TrainConfig, os.path.join(ROOT, "configs", "sac_mixed.yaml"))
     assert (cfg.n_step, cfg.sac.policy_avg, cfg.action_repeat, cfg.env.shield_rays) == (3, 1e-4, 3, 128)
     assert (cfg.env.shield_substitute, cfg.env.lidar_reduce, cfg.env.reward.rs_progress) == ("nearest", "min", 1.0)
-    assert cfg.total_steps == 7768320 and cfg.hidden == (128, 128, 128) and cfg.demos.enabled
+    assert (cfg.env.finish, cfg.env.grid_size, cfg.env.grid_cell) == ("reeds_shepp", 8, 1.5)
+    assert cfg.total_steps == 2758080 and cfg.hidden == (128, 128, 128) and cfg.demos.enabled

@@ -19,9 +19,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 #: policy -> (scenario, strict cases of 20), as recorded in README.md / docs/results.md.
 RECORDED = {
-    "sac_perpendicular": ("perpendicular", 19),
+    "sac_perpendicular": ("perpendicular", 20),
     "sac_parallel": ("parallel", 20),
-    "sac_mixed": ("mixed", 15),
+    "sac_mixed": ("mixed", 16),
     "dqn_perpendicular": ("perpendicular", 18),
     "dqn_parallel": ("parallel", 14),
     "dqn_mixed": ("mixed", 10),
