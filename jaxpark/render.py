@@ -765,7 +765,8 @@ def _plan(cases: list[Case], method: str, policy: str | None, hybrid_config: str
     else:
         from jaxpark.cli import finish_overrides
 
-        planner = make_planner(method, policy=policy, seed=seed, overrides=finish_overrides(finish))
+        overrides = finish_overrides(finish)
+        planner = make_planner(method, policy=policy, seed=seed, **({"overrides": overrides} if overrides else {}))
         got = getattr(planner.policy, "method", method)
         if got and got != method:
             warnings.warn(f"{policy} holds a {got!r} policy, drawn as --method {method}")

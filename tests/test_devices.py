@@ -92,8 +92,10 @@ def test_two_processes_train_and_a_single_process_resumes(tmp_path):
             p.kill()
     assert [p.returncode for p in procs] == [0, 0], [err[-2000:] for _, err in logs]
     assert "devices: 4 cpu devices in 2 processes" in logs[0][0]
-    # Process 1 prints nothing of its own (Gloo's C++ library prints its connections to stdout).
-    assert [line for line in logs[1][0].splitlines() if not line.startswith("[Gloo]")] == []
+    # Process 1 prints nothing of its own (Gloo's C++ library prints its connections to stdout,
+    # "[Gloo] Rank 1 is connected to 1 peer ranks. ...", at times split over two lines).
+    gloo = lambda line: line.startswith("[Gloo]") or "peer ranks" in line or not line.strip()
+    assert [line for line in logs[1][0].splitlines() if not gloo(line)] == []
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     assert [r["step"] for r in rows] == [128]
     assert sorted(os.listdir(out / "checkpoints")) == ["128"]
