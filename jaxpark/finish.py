@@ -4,7 +4,10 @@ At each decision, when the finish is on (``EnvConfig.finish = "reeds_shepp"``) a
 pose (the car centred in the spot, on the spot's heading) is within ``finish_reach`` metres of
 Reeds-Shepp path, the ``finish_candidates`` shortest paths (:func:`jaxpark.reeds_shepp.
 candidate_paths_jax`, at 1.05 x the car's minimum turning radius so the bicycle can follow them)
-are checked, shortest first:
+are checked, shortest first, and after them, once the car is within ``NEAREST_REACH`` of the
+parked pose, the ``NEAREST_CANDIDATES`` shortest to the nearest strictly parked pose
+(:func:`nearest_parked_pose`: a car a few centimetres off in a tight bay drives straight in
+instead of needing an S-bend that touches a neighbour):
 
 - **static**: the footprint, inflated by ``finish_margin`` on every side, every 0.1 m of the path
   against the lot's static boxes and walls (the map Hybrid A* gets: a cone between two LiDAR
@@ -13,8 +16,8 @@ are checked, shortest first:
   moving obstacles predicted by the simulator's own motion law (:mod:`jaxpark.pedestrians`),
   each inflated by ``PEDESTRIAN_MARGIN``.
 
-The shortest statically clear path is driven if no pedestrian is predicted on it: the decision's ``repeat`` steps get that path's per-``dt``
-steering and throttle (:func:`jaxpark.reeds_shepp.path_controls_jax`, from the car's pose and
+The first statically clear path is driven if no pedestrian is predicted on it: the decision's
+``repeat`` steps get that path's per-``dt`` steering and throttle (:func:`jaxpark.reeds_shepp.path_controls_jax`, from the car's pose and
 speed), in place of the policy's action and without the shield (the path is checked against
 more than the shield sees). The next decision plans again from where the car is, so tracking
 errors are corrected and a pedestrian who steps into the path hands the car back to the
@@ -44,6 +47,18 @@ CHECK_STEP = 0.1
 PEDESTRIAN_MARGIN = 0.25
 #: m: a lot whose shortest path is longer than ``finish_reach`` by more than this is not searched.
 SHORTEST_SLACK = 1e-3
+#: Candidates to the nearest strictly parked pose, checked after the ``finish_candidates`` to the
+#: centred one (:func:`nearest_parked_pose`).
+NEAREST_CANDIDATES = 2
+#: m: the nearest strictly parked pose is tried only this close to the centred one.
+NEAREST_REACH = 1.0
+#: m kept between the footprint and the spot's edges by :func:`nearest_parked_pose` (tracking error).
+TRACKING_SLACK = 0.05
+#: m a car arriving too fast may run past the end of a path's first gear run (braking at once):
+#: a path it reaches one step early is still driven, not handed back to the policy.
+OVERSHOOT = 0.01
+#: Share of the strict heading tolerance :func:`nearest_parked_pose` may use.
+YAW_SHARE = 0.5
 
 
 class FinishPlan(NamedTuple):
@@ -67,6 +82,28 @@ def parked_pose(car, spot):
     """The rear-axle pose ``f32[3]`` of the car centred in ``spot`` on the spot's heading."""
     x, y = car.rear_axle_from_center(spot[0], spot[1], spot[2])
     return jnp.stack([x, y, spot[2]])
+
+
+def nearest_parked_pose(car, spot, pose, strict_yaw):
+    """The rear-axle pose ``f32[3]`` at which the car at ``pose`` (rear axle ``f32[3]``) is
+    strictly parked with least sideways and turning motion: centred along the spot's axis, its
+    heading error clipped to ``YAW_SHARE`` of ``strict_yaw`` (rad) and its sideways offset to the
+    one at which every corner stays ``TRACKING_SLACK`` inside the spot (0 where the spot has no
+    room). A car a few centimetres to the side of the centred pose needs a Reeds-Shepp S-bend of
+    metres to reach it; to this pose it drives straight. Centred along the axis, the pose stays
+    ahead of a car that drives in at speed, so the path is still feasible when planned again."""
+    sx, sy, syaw, spot_width = spot[0], spot[1], spot[2], spot[4]
+    limit = YAW_SHARE * strict_yaw
+    err = jnp.clip(geometry.wrap_angle(pose[2] - syaw), -limit, limit)
+    half_lat = 0.5 * car.length * jnp.abs(jnp.sin(err)) + 0.5 * car.width * jnp.cos(err)
+    room_lat = jnp.maximum(0.5 * spot_width - half_lat - TRACKING_SLACK, 0.0)
+    off = car.center_offset
+    cx, cy = pose[0] + off * jnp.cos(pose[2]) - sx, pose[1] + off * jnp.sin(pose[2]) - sy
+    cs, sn = jnp.cos(syaw), jnp.sin(syaw)
+    across = jnp.clip(-sn * cx + cs * cy, -room_lat, room_lat)
+    yaw = syaw + err
+    x, y = car.rear_axle_from_center(sx - sn * across, sy + cs * across, yaw)
+    return jnp.stack([x, y, yaw])
 
 
 def _static_clear(case, feet, mask, static_trig=None):
@@ -125,13 +162,21 @@ def plan_finish(params, state, repeat: int) -> FinishPlan:
     return jax.lax.cond(near, if_close, lambda _: none, None)
 
 
+def _concat(a, b):
+    """Candidates ``a`` then ``b`` (along the candidate axis)."""
+    return type(a)(*(jnp.concatenate([u, v], axis=0) for u, v in zip(a, b)))
+
+
 def _search(params, state, repeat: int) -> FinishPlan:
     case, car, vehicle = state.case, state.case.car, state.vehicle
     k, reach = params.finish_candidates, params.finish_reach
     pose = jnp.stack([vehicle.x, vehicle.y, vehicle.yaw])
     goal = parked_pose(car, case.spot)
     radius = car.min_turn_radius * RADIUS_SCALE
-    cand = reeds_shepp.candidate_paths_jax(pose, goal, radius, k)
+    nearest = reeds_shepp.candidate_paths_jax(pose, nearest_parked_pose(car, case.spot, pose, params.strict_yaw),
+                                              radius, NEAREST_CANDIDATES)
+    in_spot = jnp.hypot(pose[0] - goal[0], pose[1] - goal[1]) <= NEAREST_REACH
+    cand = _concat(reeds_shepp.candidate_paths_jax(pose, goal, radius, k), nearest._replace(valid=nearest.valid & in_spot))
     in_reach = cand.valid & (cand.length <= reach)
 
     n_check = reeds_shepp.n_samples_for(params.finish_reach, CHECK_STEP)
@@ -149,7 +194,7 @@ def _search(params, state, repeat: int) -> FinishPlan:
     def drive_it(_):
         plan = reeds_shepp.path_controls_jax(pose, cand.types[pick], cand.lengths[pick], radius, car.wheelbase,
                                              params.max_speed, params.max_accel, params.dt, n_steps,
-                                             v0=vehicle.v, max_curvature=max_curvature)
+                                             v0=vehicle.v, max_curvature=max_curvature, overshoot=OVERSHOOT)
         ok = plan.feasible
         if state.moving.shape[0]:  # a pedestrian predicted on the path: no finish this decision
             drive_feet = car.footprint(plan.pose[:, 0], plan.pose[:, 1], plan.pose[:, 2])
@@ -169,5 +214,5 @@ def _search(params, state, repeat: int) -> FinishPlan:
                       candidate=jnp.where(found, pick, -1).astype(jnp.int32))
 
 
-__all__ = ["FINISHES", "RADIUS_SCALE", "CHECK_STEP", "PEDESTRIAN_MARGIN", "FinishPlan", "control_steps",
-           "parked_pose", "plan_finish"]
+__all__ = ["FINISHES", "RADIUS_SCALE", "CHECK_STEP", "PEDESTRIAN_MARGIN", "NEAREST_CANDIDATES", "FinishPlan",
+           "control_steps", "parked_pose", "nearest_parked_pose", "plan_finish"]

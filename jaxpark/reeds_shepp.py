@@ -1033,7 +1033,7 @@ def _fastest_distance(n, u, a, v_max):
 
 
 def _controls_one(start, types, lengths, radius, wheelbase, max_speed, max_accel, dt, v0,
-                  max_curvature, n: int) -> PathControls:
+                  max_curvature, overshoot, n: int) -> PathControls:
     import jax.numpy as jnp
     from jax import lax
 
@@ -1064,7 +1064,7 @@ def _controls_one(start, types, lengths, radius, wheelbase, max_speed, max_accel
     r = jnp.maximum(jnp.ceil(u / a) - 1.0, 0.0)
     slow = r * u - 0.5 * a * r * (r + 1.0)
     lam = jnp.clip((need - slow) / jnp.where(fast > slow, fast - slow, 1.0), 0.0, 1.0)
-    feasible = ((u[0] >= -a) & (need[0] >= slow[0] - 1e-4 * (1.0 + need[0]))
+    feasible = ((u[0] >= -a) & (need[0] >= slow[0] - overshoot / dt - 1e-4 * (1.0 + need[0]))
                 & (steps.sum() <= n) & (_fastest_distance(steps, u, a, max_speed) >= need - 1e-4).all())
     # Step t (1-based) of the path: which run, which step i of it, what speed.
     t = jnp.arange(1, n + 1)
@@ -1119,7 +1119,7 @@ def _controls_one(start, types, lengths, radius, wheelbase, max_speed, max_accel
 
 
 def path_controls_jax(start, types, lengths, radius, wheelbase, max_speed, max_accel, dt,
-                      n_steps: int, v0=0.0, max_curvature=None) -> PathControls:
+                      n_steps: int, v0=0.0, max_curvature=None, overshoot=0.0) -> PathControls:
     """Speed and steering for each ``dt`` that drive paths with the env's kinematic bicycle.
 
     Pure, jittable (``n_steps`` static; every other argument may be traced) and vmappable.
@@ -1161,6 +1161,9 @@ def path_controls_jax(start, types, lengths, radius, wheelbase, max_speed, max_a
         v0: the car's signed speed (m/s) when it starts on the path.
         max_curvature: the car's steering limit ``tan(car.max_steer) / wheelbase`` (1/m);
             ``None``: ``1 / radius``.
+        overshoot: metres by which a car arriving at ``v0`` may run past the end of the first
+            gear run when it brakes as hard as it can and still be ``feasible`` (its positions
+            stop at the run's end); 0: it must stop within it.
 
     Returns:
         :class:`PathControls` with ``[..., n_steps]`` arrays (``pose [..., n_steps, 3]``) and
@@ -1172,9 +1175,9 @@ def path_controls_jax(start, types, lengths, radius, wheelbase, max_speed, max_a
         raise ValueError(f"n_steps must be at least 1, got {n_steps}")
     if max_curvature is None:
         max_curvature = 1.0 / jnp.asarray(radius)
-    start, lengths, radius, wheelbase, max_speed, max_accel, dt, v0, max_curvature = _floats(
-        start, lengths, radius, wheelbase, max_speed, max_accel, dt, v0, max_curvature)
+    start, lengths, radius, wheelbase, max_speed, max_accel, dt, v0, max_curvature, overshoot = _floats(
+        start, lengths, radius, wheelbase, max_speed, max_accel, dt, v0, max_curvature, overshoot)
     types = jnp.asarray(types, jnp.int32)
     return _batched(lambda *args: _controls_one(*args, n_steps),
-                    [start, types, lengths, radius, wheelbase, max_speed, max_accel, dt, v0, max_curvature],
-                    [1, 1, 1, 0, 0, 0, 0, 0, 0, 0])
+                    [start, types, lengths, radius, wheelbase, max_speed, max_accel, dt, v0, max_curvature, overshoot],
+                    [1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0])

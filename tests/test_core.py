@@ -96,16 +96,16 @@ def test_run_episode_records_the_states_it_drives_through(tmp_path):
     act = lambda s: jnp.array([0.5, 0.6]) - 0.05 * s.obs[:2]
     ep = jax.jit(lambda s: decisions.run_episode(env.params, act, s, 3, 60, poses=True, transitions=True))(state)
     # The same decisions by hand: drive, then observe with the decision key.
+    decide = jax.jit(lambda s: observe_state(env.params, decisions.drive(env.params, s, act(s), 3), decisions.decision_key(s)))
     s, rows, obs = state, [], []
     while int(s.info["steps"]) < 60 and not bool(s.done):
         obs.append(np.asarray(s.obs))
-        nxt = decisions.drive(env.params, s, act(s), 3)
-        s = observe_state(env.params, nxt, decisions.decision_key(s))
+        s = decide(s)
         rows.append([float(s.vehicle.x), float(s.vehicle.y)])
     n_dec = len(obs)
     tr = jax.device_get(ep.transitions)
     assert tr["valid"][:n_dec].all() and not tr["valid"][n_dec:].any()
-    np.testing.assert_allclose(tr["obs"][:n_dec], np.stack(obs), atol=1e-5)   # jitted vs eager rounding
+    np.testing.assert_allclose(tr["obs"][:n_dec], np.stack(obs), atol=1e-5)   # one loop vs decision by decision
     np.testing.assert_allclose(tr["next_obs"][n_dec - 1], np.asarray(s.obs), atol=1e-5)
     steps = int(ep.final.info["steps"])
     assert steps == int(s.info["steps"])
@@ -119,11 +119,13 @@ def test_evaluate_fresh_is_the_decision_loop_on_reset_env_lots():
     policy = lambda w, obs: jnp.tanh(w * obs[..., :2])
     metrics = decisions.evaluate_fresh(env.params, policy, 2, 8)(jnp.float32(0.5), jax.random.key(9))
     keys = jax.random.split(jax.random.key(9), 8)
+    decide = jax.jit(lambda s: observe_state(env.params, decisions.drive(env.params, s, policy(0.5, s.obs), 2),
+                                             decisions.decision_key(s)))
     steps = []
     for k in keys:
         s = jaxpark.reset_env(k, env.params)
         while not bool(s.done):
-            s = observe_state(env.params, decisions.drive(env.params, s, policy(0.5, s.obs), 2), decisions.decision_key(s))
+            s = decide(s)
         steps.append(int(s.info["steps"]))
     assert float(metrics["mean_steps"]) == pytest.approx(np.mean(steps))
 

@@ -8,10 +8,11 @@ bay. The policy is a car that stands still, so whatever moves the car is the fin
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import jaxpark
-from jaxpark import decisions, finish
+from jaxpark import decisions, finish, geometry
 
 import casekit
 
@@ -247,3 +248,71 @@ def test_planning_one_lot_takes_real_branches_and_gives_what_the_batch_gives():
     for key, value in one[0].items():
         if key != "time_s":
             np.testing.assert_allclose(value, two[0][key], rtol=0, atol=1e-4, err_msg=key)
+
+
+def _corners_in_spot_frame(car, pose, spot):
+    """NumPy: the footprint's four corners ``[4, 2]`` at rear-axle ``pose`` in ``spot``'s frame."""
+    x, y, yaw = (float(v) for v in pose)
+    off = float(car.center_offset)
+    cx, cy = x + off * np.cos(yaw), y + off * np.sin(yaw)
+    hl, hw = 0.5 * float(car.length), 0.5 * float(car.width)
+    local = np.array([[hl, hw], [hl, -hw], [-hl, -hw], [-hl, hw]])
+    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    world = local @ rot.T + [cx, cy]
+    s = np.asarray(spot, np.float64)
+    back = np.array([[np.cos(s[2]), np.sin(s[2])], [-np.sin(s[2]), np.cos(s[2])]])
+    return (world - s[:2]) @ back.T
+
+
+def test_the_nearest_parked_pose_is_strictly_parked_on_the_car_s_own_line():
+    """Checked against the corners computed in NumPy: from any pose the nearest strictly parked
+    pose has every corner ``TRACKING_SLACK`` inside the spot and at most ``YAW_SHARE`` of the
+    strict heading error, centred along the spot's axis; a car with room to spare keeps its
+    sideways offset and heading (it only drives along its own line)."""
+    car = jaxpark.make_params(jaxpark.EnvConfig()).car
+    spot = jnp.array([7.0, 4.0, 0.7, 4.0, 2.0], jnp.float32)
+    strict_yaw = np.radians(5.0)
+    nearest = jax.jit(jax.vmap(lambda p: finish.nearest_parked_pose(car, spot, p, strict_yaw)))
+    rng = np.random.default_rng(0)
+    centred = np.asarray(finish.parked_pose(car, spot))
+    poses = centred + rng.normal(size=(200, 3)) * [1.0, 1.0, 0.3]
+    out = np.asarray(nearest(jnp.asarray(poses, jnp.float32)))
+    for p in out:
+        corners = _corners_in_spot_frame(car, p, spot)
+        assert np.all(np.abs(corners[:, 0]) <= 2.0 - finish.TRACKING_SLACK + 1e-4)
+        assert np.all(np.abs(corners[:, 1]) <= 1.0 - finish.TRACKING_SLACK + 1e-4)
+        assert abs(float(corners[:, 0].mean())) < 1e-4                   # centred along the axis
+        assert abs(float(geometry.wrap_angle(p[2] - 0.7))) <= finish.YAW_SHARE * strict_yaw + 1e-5
+    # 30 cm along the axis, 4 cm to the side, 1 degree off: only the 30 cm are driven.
+    along, side = np.array([np.cos(0.7), np.sin(0.7)]), np.array([-np.sin(0.7), np.cos(0.7)])
+    pose = centred + np.r_[0.3 * along + 0.04 * side, np.radians(1.0)]
+    got = np.asarray(nearest(jnp.asarray(pose[None], jnp.float32)))[0]
+    moved = got[:2] - pose[:2]
+    centre = pose[:2] + float(car.center_offset) * np.array([np.cos(pose[2]), np.sin(pose[2])]) - [7.0, 4.0]
+    assert float(moved @ side) == pytest.approx(0.0, abs=1e-5) and float(moved @ along) == pytest.approx(-(centre @ along), abs=1e-5)
+    assert float(got[2]) == pytest.approx(float(pose[2]), abs=1e-6)
+
+
+def test_a_car_just_short_of_a_tight_bay_drives_straight_to_the_nearest_parked_pose(tmp_path):
+    """The car 0.5 m short of the bay and 12 cm to the side, neighbours 5 cm outside the bay's
+    lines: every path to the centred pose swings a corner into a neighbour, so the finish takes
+    a path to the nearest strictly parked pose (a candidate after the ``finish_candidates``
+    centred ones), a straight reverse of 0.5 m, and parks strictly."""
+    env = _env()
+    left = {"x": 8.95 - 0.85, "y": 2.5, "yaw": 1.5708, "length": 3.6, "width": 1.7}
+    right = {"x": 11.05 + 0.85, "y": 2.5, "yaw": 1.5708, "length": 3.6, "width": 1.7}
+    off = 0.5 * 3.57 - 0.55
+    start = {"x": 10.12, "y": 3.0 - off, "yaw": 1.5708}
+    case = casekit.load_one(tmp_path, casekit.case_dict(start=start, obstacles=[left, right], moving=[
+        {"x": 1.0, "y": 12.0, "yaw": 0.0, "length": 0.5, "width": 0.5, "vx": 0.0, "vy": 0.0}]))
+    state = env.reset_to(case, jax.random.key(0))
+    plan = _plan(env.params, state)
+    assert bool(plan.found) and int(plan.candidate) >= int(env.config.finish_candidates)
+    assert float(plan.length) == pytest.approx(0.5, abs=0.01)
+    ep = _episode(env, state)
+    assert bool(ep.final.info["success"]) and not bool(ep.final.info["collision"])
+    # Farther out than NEAREST_REACH only the centred candidates are tried (none may be clear).
+    far = dict(start, y=start["y"] + finish.NEAREST_REACH + 0.2)
+    case = casekit.load_one(tmp_path, casekit.case_dict(start=far, obstacles=[left, right], moving=[
+        {"x": 1.0, "y": 12.0, "yaw": 0.0, "length": 0.5, "width": 0.5, "vx": 0.0, "vy": 0.0}]), name="far.json")
+    assert int(_plan(env.params, env.reset_to(case, jax.random.key(0))).candidate) < int(env.config.finish_candidates)
