@@ -328,11 +328,6 @@ def box_trig(case: Case, moving=None):
     return geometry.heading_trig(jnp.concatenate([case.obstacles[:, :5], moving[:, :5]]))
 
 
-def _split_trig(trig, n_static: int):
-    """``(static f32[2, N], moving f32[2, M])`` of a :func:`box_trig` array (None stays None)."""
-    return None if trig is None else (trig[:, :n_static], trig[:, n_static:])
-
-
 # ---------------------------------------------------------------------------------------------
 # Pieces of the step.
 
@@ -360,7 +355,7 @@ def in_collision(car: Car, vehicle: VehicleState, case: Case, moving, trig=None)
     """True when the footprint leaves the lot or overlaps a static box or polygon or a moving box
     (``trig``: optional :func:`box_trig` of the boxes)."""
     foot = car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
-    static_trig, moving_trig = _split_trig(trig, case.obstacles.shape[0]) or (None, None)
+    static_trig, moving_trig = geometry.split_trig(trig, case.obstacles.shape[0]) or (None, None)
     hit = geometry.box_outside_lot(foot, case.lot[0], case.lot[1])
     hit |= geometry.overlaps_static(foot, *case.static_obstacles(), box_trig=static_trig)
     hit |= jnp.any(geometry.boxes_overlap(foot, moving[:, :5], trig_b=moving_trig) & case.moving_mask)
@@ -502,7 +497,7 @@ def advance(params: EnvParams, state: State, action) -> State:
     trig = state.box_trig
     moving = move_obstacles(state.moving, case.lot, params.dt, case.static_obstacles(),
                             car.footprint(vehicle.x, vehicle.y, vehicle.yaw),
-                            trig=_split_trig(trig, case.obstacles.shape[0]))
+                            trig=geometry.split_trig(trig, case.obstacles.shape[0]))
     collision = in_collision(car, vehicle, case, moving, trig)
     dist, yaw_error, inside = parking_errors(car, vehicle, case.spot)
     rs = reeds_shepp_to_spot(params, car, vehicle, case.spot)

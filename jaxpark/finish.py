@@ -183,8 +183,7 @@ def _search(params, state, repeat: int) -> FinishPlan:
     samples = reeds_shepp.sample_paths_jax(pose, cand.types, cand.lengths, radius, CHECK_STEP, n_check)
     feet = car.footprint(samples.pose[..., 0], samples.pose[..., 1], samples.pose[..., 2])
     feet = feet.at[..., 3:5].add(2.0 * params.finish_margin)
-    static_trig = None if state.box_trig is None else state.box_trig[:, :case.obstacles.shape[0]]
-    moving_trig = None if state.box_trig is None else state.box_trig[:, case.obstacles.shape[0]:]
+    static_trig, moving_trig = geometry.split_trig(state.box_trig, case.obstacles.shape[0]) or (None, None)
     clear = in_reach & _static_clear(case, feet, samples.mask, static_trig)
 
     n_steps = params.finish_steps
@@ -198,7 +197,7 @@ def _search(params, state, repeat: int) -> FinishPlan:
         ok = plan.feasible
         if state.moving.shape[0]:  # a pedestrian predicted on the path: no finish this decision
             drive_feet = car.footprint(plan.pose[:, 0], plan.pose[:, 1], plan.pose[:, 2])
-            trig = None if state.box_trig is None else (static_trig, moving_trig)
+            trig = geometry.split_trig(state.box_trig, case.obstacles.shape[0])
             ok = ok & _moving_clear(case, state.moving, drive_feet, plan.n_active, params.dt, trig)
         steer = plan.steer[:repeat] / car.max_steer
         throttle = plan.accel[:repeat] / params.max_accel

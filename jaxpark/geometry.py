@@ -260,6 +260,12 @@ def heading_trig(boxes):
     return xp.stack([xp.cos(boxes[..., 2]), xp.sin(boxes[..., 2])])
 
 
+def split_trig(trig, n_static: int):
+    """``(static f32[2, N], moving f32[2, M])``: a case's cached box cos and sin ``f32[2, N + M]``
+    (:func:`jaxpark.env.box_trig`: the static boxes first) split in two; ``None`` stays ``None``."""
+    return None if trig is None else (trig[:, :n_static], trig[:, n_static:])
+
+
 def overlaps_static(box, boxes, box_mask, polygons, polygon_mask, box_trig=None):
     """True where boxes ``f32[..., 5]`` strictly overlap any of the masked static boxes
     ``f32[N, 5]`` (``box_mask: bool[N]``) or polygons ``f32[P, V, 2]`` (``polygon_mask: bool[P]``):
