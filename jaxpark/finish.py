@@ -17,8 +17,9 @@ instead of needing an S-bend that touches a neighbour):
   each inflated by ``PEDESTRIAN_MARGIN``.
 
 The first statically clear path is driven if no pedestrian is predicted on it: the decision's
-``repeat`` steps get that path's per-``dt`` steering and throttle (:func:`jaxpark.reeds_shepp.path_controls_jax`, from the car's pose and
-speed), in place of the policy's action and without the shield (the path is checked against
+``repeat`` steps get that path's per-``dt`` steering and throttle
+(:func:`jaxpark.reeds_shepp.path_controls_jax`, from the car's pose and speed), in place of the
+policy's action and without the shield (the path is checked against
 more than the shield sees). The next decision plans again from where the car is, so tracking
 errors are corrected and a pedestrian who steps into the path hands the car back to the
 policy. Everything is pure JAX with static shapes, so it runs inside the one decision loop
@@ -97,10 +98,9 @@ def nearest_parked_pose(car, spot, pose, strict_yaw):
     err = jnp.clip(geometry.wrap_angle(pose[2] - syaw), -limit, limit)
     half_lat = 0.5 * car.length * jnp.abs(jnp.sin(err)) + 0.5 * car.width * jnp.cos(err)
     room_lat = jnp.maximum(0.5 * spot_width - half_lat - TRACKING_SLACK, 0.0)
-    off = car.center_offset
-    cx, cy = pose[0] + off * jnp.cos(pose[2]) - sx, pose[1] + off * jnp.sin(pose[2]) - sy
+    centre = car.footprint(pose[0], pose[1], pose[2])
     cs, sn = jnp.cos(syaw), jnp.sin(syaw)
-    across = jnp.clip(-sn * cx + cs * cy, -room_lat, room_lat)
+    across = jnp.clip(-sn * (centre[0] - sx) + cs * (centre[1] - sy), -room_lat, room_lat)
     yaw = syaw + err
     x, y = car.rear_axle_from_center(sx - sn * across, sy + cs * across, yaw)
     return jnp.stack([x, y, yaw])
@@ -183,7 +183,8 @@ def _search(params, state, repeat: int) -> FinishPlan:
     samples = reeds_shepp.sample_paths_jax(pose, cand.types, cand.lengths, radius, CHECK_STEP, n_check)
     feet = car.footprint(samples.pose[..., 0], samples.pose[..., 1], samples.pose[..., 2])
     feet = feet.at[..., 3:5].add(2.0 * params.finish_margin)
-    static_trig, moving_trig = geometry.split_trig(state.box_trig, case.obstacles.shape[0]) or (None, None)
+    trig = geometry.split_trig(state.box_trig, case.obstacles.shape[0])
+    static_trig = None if trig is None else trig[0]
     clear = in_reach & _static_clear(case, feet, samples.mask, static_trig)
 
     n_steps = params.finish_steps
@@ -197,7 +198,6 @@ def _search(params, state, repeat: int) -> FinishPlan:
         ok = plan.feasible
         if state.moving.shape[0]:  # a pedestrian predicted on the path: no finish this decision
             drive_feet = car.footprint(plan.pose[:, 0], plan.pose[:, 1], plan.pose[:, 2])
-            trig = geometry.split_trig(state.box_trig, case.obstacles.shape[0])
             ok = ok & _moving_clear(case, state.moving, drive_feet, plan.n_active, params.dt, trig)
         steer = plan.steer[:repeat] / car.max_steer
         throttle = plan.accel[:repeat] / params.max_accel
