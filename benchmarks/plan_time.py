@@ -55,6 +55,7 @@ import jax
 
 import jaxpark
 from jaxpark.cases import Case
+from jaxpark.config import ConfigError, apply_overrides
 from jaxpark.planners.dispatch import hybrid_astar_planner, policy_planner
 from jaxpark.decisions import rollout_cases
 from jaxpark.trajectory import Trajectory, check_trajectory, path_quality, quality_summary
@@ -160,11 +161,12 @@ def _policies_module():
     return importlib.import_module("jaxpark.policies")
 
 
-def load_learned(policy_dir: str, method: str, max_steps: int | None, finish: bool = False):
-    """A policy directory's policy (its own ``EnvConfig``, ``max_steps`` overridden when given;
-    deployed with the Reeds-Shepp finish when ``finish``, without it otherwise)."""
+def load_learned(policy_dir: str, method: str, max_steps: int | None, finish: bool = False, env_set=()):
+    """A policy directory's policy (its own ``EnvConfig``, ``max_steps`` overridden when given,
+    then the ``env_set`` overrides, e.g. ``shield_map=true``; deployed with the Reeds-Shepp
+    finish when ``finish``, without it otherwise)."""
     policy = _policies_module().load_policy(policy_dir)
-    policy = policy.with_env(["finish=reeds_shepp" if finish else "finish=none"])
+    policy = policy.with_env([*env_set, "finish=reeds_shepp" if finish else "finish=none"])
     got = getattr(policy, "method", method)
     if got != method:
         warnings.warn(f"{policy_dir} holds a {got!r} policy, benchmarked under {method!r}")
@@ -338,6 +340,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
     parser.add_argument("--policy", action="append", default=[], metavar="METHOD=DIR",
                         help="use this policy directory for METHOD on every scenario (repeatable)")
     parser.add_argument("--max-steps", type=int, help="override the policies' max_steps (episode length)")
+    parser.add_argument("--set", dest="env_set", action="append", default=[], metavar="KEY=VALUE",
+                        help="deploy the learned policies in a changed env (repeatable), e.g. --set shield_map=true")
     parser.add_argument("--hybrid-config", metavar="YAML", help="Hybrid A* config file (default: the planner's defaults)")
     parser.add_argument("--hybrid-set", action="append", default=[], metavar="KEY=VALUE", help="Hybrid A* config override")
     parser.add_argument("--batched", action="store_true", help="also plan each scenario's cases in one vmapped call")
@@ -356,6 +360,10 @@ def main(argv: Sequence[str] | None = None) -> dict:
                 parser.error(f"unknown scenario {s!r}; choose from {', '.join(jaxpark.SCENARIOS)}")
     if args.n < 1:
         parser.error("--n must be at least 1")
+    try:  # a bad --set fails here, not as one skipped policy after another
+        jaxpark.make_params(apply_overrides(jaxpark.EnvConfig(shield=True), args.env_set, "--set"))
+    except (ConfigError, ValueError) as e:
+        parser.error(str(e))
     overrides = {}
     for item in args.policy:
         if "=" not in item:
@@ -378,7 +386,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
     results: dict = {"methods": {}, "machine": info, "skipped": {},
                      "config": {"cases": list(args.cases), "scenarios": scen_order, "n": args.n, "seed": args.seed,
                                 "methods": methods, "policies_dir": args.policies_dir, "batched": args.batched,
-                                "max_steps": args.max_steps, "command": " ".join(sys.argv)}}
+                                "max_steps": args.max_steps, "env_set": list(args.env_set), "command": " ".join(sys.argv)}}
     for method in methods:
         by_scen: dict = {}
         if method == "hybrid_astar":
@@ -418,7 +426,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
                     log(f"{method} / {sc}: {note}")
                 if policy_dir not in loaded:
                     try:
-                        loaded[policy_dir] = load_learned(policy_dir, base, args.max_steps, method != base)
+                        loaded[policy_dir] = load_learned(policy_dir, base, args.max_steps, method != base, args.env_set)
                     except (ImportError, FileNotFoundError, OSError, ValueError, KeyError) as e:
                         warnings.warn(f"skipping {method} on {sc}: cannot load {policy_dir}: {e}")
                         results["skipped"][f"{method}/{sc}"] = f"cannot load {policy_dir}: {e}"

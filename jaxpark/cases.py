@@ -83,6 +83,11 @@ class Case:
         through (:func:`jaxpark.pedestrians.move_obstacles`)."""
         return self.obstacles, self.obstacle_mask, self.polygons, self.polygon_mask
 
+    def static_map(self, box_trig=None) -> geometry.StaticMap:
+        """The lot's walls and static obstacles as one :class:`jaxpark.geometry.StaticMap`
+        (``box_trig``: the boxes' cached cos and sin, optional)."""
+        return geometry.StaticMap(self.lot, *self.static_obstacles(), box_trig)
+
     def strip(self) -> "Case":
         """The same arrays without metadata (so jitted functions don't retrace per name)."""
         return self.replace(name="", scenario="", origin=(0.0, 0.0))

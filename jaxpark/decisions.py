@@ -32,6 +32,7 @@ from jaxpark import sharding
 from jaxpark.cases import Case, common_capacity, pad_case, stack_cases
 from jaxpark.env import EnvParams, State, advance, observe_state, reset_env, reset_to
 from jaxpark.finish import plan_finish
+from jaxpark.geometry import split_trig
 from jaxpark.shield import shield_action
 from jaxpark.trajectory import Trajectory
 
@@ -44,15 +45,21 @@ def shielded_action(params: EnvParams, state: State, action, repeat: int = 1):
     ``params.shield`` the safety shield (:mod:`jaxpark.shield`) may replace it by a brake (on
     the commanded steering if braking along it is clear, else on the current one) or, with
     ``shield_substitute="nearest"``, by the nearest safe action, judging from the speed,
-    steering and LiDAR ranges of ``state``; otherwise it is ``action``."""
+    steering and LiDAR ranges of ``state`` (with ``params.shield_map`` also from its pose in the
+    lot's static map); otherwise it is ``action``."""
     if not params.shield:
         return action, jnp.zeros((), bool)
-    car = state.case.car
+    car, vehicle = state.case.car, state.vehicle
     ranges = state.info["lidar"][::params.scan_rays // params.shield_scan]
-    return shield_action(car, state.vehicle.v, ranges, action,
+    static_map = None
+    if params.shield_map:  # the lot's static map too: what the finish and Hybrid A* plan on
+        trig = split_trig(state.box_trig, state.case.obstacles.shape[0])
+        static_map = state.case.static_map(None if trig is None else trig[0])
+    return shield_action(car, vehicle.v, ranges, action,
                          lidar_range=params.lidar_range, max_speed=params.max_speed, max_accel=params.max_accel,
                          dt=params.dt, margin=params.shield_margin, gap=params.shield_gap, repeat=repeat,
-                         steer=state.vehicle.steer / car.max_steer, substitute=params.shield_substitute)
+                         steer=vehicle.steer / car.max_steer, substitute=params.shield_substitute,
+                         pose=jnp.stack([vehicle.x, vehicle.y, vehicle.yaw]), static_map=static_map)
 
 
 def _pose(state: State):

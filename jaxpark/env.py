@@ -47,7 +47,8 @@ Safety shield (``EnvConfig.shield``, off by default): part of the decision loop
 (:func:`jaxpark.decisions.drive`), not of this core. Before each decision it may replace the
 throttle by a brake when the action would drive the footprint within reach of a LiDAR return
 (``shield_margin`` plus ``shield_gap`` of the angle between rays; see :mod:`jaxpark.shield`), or
-with ``shield_substitute="nearest"`` by the safe action nearest to it; ``reward.shield`` is
+with ``shield_substitute="nearest"`` by the safe action nearest to it; with ``shield_map`` it
+also sweeps the lot's static map (what the finish and Hybrid A* know). ``reward.shield`` is
 charged for each such decision. Every driver (``jaxpark.step``, the trainer, ``evaluate``,
 ``plan``) goes through it.
 
@@ -142,6 +143,7 @@ class EnvConfig:
     shield_gap: float = 0.25             # share of the angle between rays a return also covers
     shield_rays: int = 0                 # > n_rays: the shield checks this many rays (a denser scan)
     shield_substitute: str = "brake"     # what replaces a blocked action: "brake" or "nearest" safe action
+    shield_map: bool = False             # also sweep the lot's static map (what the finish and Hybrid A* know)
     # The Reeds-Shepp finish (jaxpark.finish): a checked analytic path to the spot once one is clear.
     finish: str = "none"                 # "none" or "reeds_shepp"
     finish_reach: float = 8.0            # m of Reeds-Shepp path to the parked pose at most
@@ -201,6 +203,7 @@ class EnvParams:
     scan_rays: int = struct.field(pytree_node=False, default=64)
     shield_scan: int = struct.field(pytree_node=False, default=64)      # rays the shield checks
     shield_substitute: str = struct.field(pytree_node=False, default="brake")
+    shield_map: bool = struct.field(pytree_node=False, default=False)  # the shield also sweeps the static map
     lidar_reduce: str = struct.field(pytree_node=False, default="subsample")
     rs_shaping: bool = struct.field(pytree_node=False, default=False)  # reward.rs_progress != 0
     track_moving: int = struct.field(pytree_node=False, default=0)
@@ -239,6 +242,8 @@ def make_params(config: EnvConfig) -> EnvParams:
     if config.shield_substitute not in SHIELD_SUBSTITUTES:
         raise ValueError(f"env config shield_substitute must be one of {', '.join(SHIELD_SUBSTITUTES)}, "
                          f"got {config.shield_substitute!r}")
+    if config.shield_map and not config.shield:
+        raise ValueError("env config shield_map needs shield: true (the map is a check of the shield)")
     if config.finish not in FINISHES:
         raise ValueError(f"env config finish must be one of {', '.join(FINISHES)}, got {config.finish!r}")
     if not (math.isfinite(config.finish_reach) and 0 < config.finish_reach <= 30):
@@ -276,6 +281,7 @@ def make_params(config: EnvConfig) -> EnvParams:
         shield=bool(config.shield), scan_rays=scan_rays, shield_scan=shield_scan,
         lidar_reduce=config.lidar_reduce, rs_shaping=config.reward.rs_progress != 0.0,
         track_moving=config.track_moving, shield_substitute=config.shield_substitute,
+        shield_map=bool(config.shield_map),
         finish=config.finish != "none", finish_reach=float(config.finish_reach),
         finish_candidates=config.finish_candidates,
         finish_steps=control_steps(config.finish_reach, config.max_accel, config.dt))

@@ -106,14 +106,6 @@ def nearest_parked_pose(car, spot, pose, strict_yaw):
     return jnp.stack([x, y, yaw])
 
 
-def _static_clear(case, feet, mask, static_trig=None):
-    """``bool[...]``: no footprint ``[..., n, 5]`` of the ``mask``-ed samples leaves the lot or
-    overlaps a static box or polygon (``static_trig``: the boxes' cached cos and sin)."""
-    wall = geometry.box_outside_lot(feet, case.lot[0], case.lot[1])
-    hit = geometry.overlaps_static(feet, *case.static_obstacles(), box_trig=static_trig)
-    return ~jnp.any((wall | hit) & mask, axis=-1)
-
-
 def _moving_clear(case, moving, feet, n_active, dt, trig=None):
     """``bool[]``: the footprints ``[n, 5]`` at steps ``1..n_active`` meet none of the moving
     boxes ``f32[M, 7]`` as the pedestrian model moves them (yielding to the car on its way).
@@ -182,10 +174,9 @@ def _search(params, state, repeat: int) -> FinishPlan:
     n_check = reeds_shepp.n_samples_for(params.finish_reach, CHECK_STEP)
     samples = reeds_shepp.sample_paths_jax(pose, cand.types, cand.lengths, radius, CHECK_STEP, n_check)
     feet = car.footprint(samples.pose[..., 0], samples.pose[..., 1], samples.pose[..., 2])
-    feet = feet.at[..., 3:5].add(2.0 * params.finish_margin)
     trig = geometry.split_trig(state.box_trig, case.obstacles.shape[0])
-    static_trig = None if trig is None else trig[0]
-    clear = in_reach & _static_clear(case, feet, samples.mask, static_trig)
+    static_map = case.static_map(None if trig is None else trig[0])
+    clear = in_reach & ~jnp.any(static_map.hits(feet, params.finish_margin) & samples.mask, axis=-1)
 
     n_steps = params.finish_steps
     max_curvature = jnp.tan(car.max_steer) / car.wheelbase

@@ -12,6 +12,8 @@ host); given JAX arrays or tracers they compute in ``jax.numpy``.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -277,6 +279,29 @@ def overlaps_static(box, boxes, box_mask, polygons, polygon_mask, box_trig=None)
     if polygons.shape[-3]:
         hit = hit | xp.any(box_polygon_overlap(box[..., None, :], polygons) & polygon_mask, axis=-1)
     return hit
+
+
+class StaticMap(NamedTuple):
+    """A lot's static map, what the finish, the shield's map check and Hybrid A* plan on:
+    ``lot`` ``f32[2]`` (width, height, m; the walls are its border), ``boxes`` ``f32[N, 5]``,
+    ``box_mask`` ``bool[N]``, ``polygons`` ``f32[P, V, 2]``, ``polygon_mask`` ``bool[P]``
+    (``Case.static_obstacles()``) and optionally ``box_trig``, the boxes' :func:`heading_trig`."""
+
+    lot: jnp.ndarray
+    boxes: jnp.ndarray
+    box_mask: jnp.ndarray
+    polygons: jnp.ndarray
+    polygon_mask: jnp.ndarray
+    box_trig: tuple | None = None
+
+    def hits(self, feet, grow=0.0):
+        """``bool[...]``: the footprints ``f32[..., 5]``, grown by ``grow`` m on every side,
+        leave the lot or strictly overlap a static obstacle (NumPy or JAX, like the rest here)."""
+        xp = array_module(feet, grow)
+        feet = xp.concatenate([feet[..., :3], feet[..., 3:5] + 2.0 * xp.asarray(grow)[..., None]], axis=-1)
+        outside = box_outside_lot(feet, self.lot[0], self.lot[1])
+        return outside | overlaps_static(feet, self.boxes, self.box_mask, self.polygons, self.polygon_mask,
+                                         box_trig=self.box_trig)
 
 
 def polygon_is_simple(points) -> bool:

@@ -26,6 +26,13 @@ The check, once per decision (an action held for ``repeat`` steps of ``dt``):
    nearest safe action steers it away from the cone, so a policy that keeps asking for the
    blocked motion is not left standing there.
 
+5. With a ``static_map`` (``EnvConfig.shield_map``) the shield also sweeps the same footprints
+   against the lot's static boxes, polygons and walls, the map that the finish and Hybrid A*
+   plan on: a motion triggers it when it brings the footprint within ``margin`` of the map
+   while the car is not within ``margin`` now, or when it touches the map (``CONTACT_SLACK``:
+   the samples are up to ~0.1 m apart). The LiDAR's noise (5 cm) hides an obstacle inside the
+   margin; the map does not. Moving obstacles stay the LiDAR's to see.
+
 The ranges are measured from the footprint centre, ray ``i`` at ``yaw + 2 pi i / n_rays``
 (:mod:`jaxpark.sensors`). Rays fan out, so an obstacle thinner than the gap between two rays can
 slip through; the shield is a safety net, not a guarantee, and the simulator's collision check
@@ -36,9 +43,12 @@ from __future__ import annotations
 
 import math
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
+from jaxpark.geometry import StaticMap
 from jaxpark.sensors import ray_angles
 from jaxpark.vehicle import Car, sanitize_action
 
@@ -49,6 +59,37 @@ SUBSTITUTE_STEERS = (-1.0, -2.0 / 3.0, -1.0 / 3.0, 0.0, 1.0 / 3.0, 2.0 / 3.0, 1.
 SUBSTITUTE_THROTTLES = (-1.0, -0.3, 0.3, 1.0)
 #: The ways a triggered shield may replace an action.
 SUBSTITUTES = ("brake", "nearest")
+#: m by which the footprint grows for the map's contact test (the sweep's sample spacing).
+CONTACT_SLACK = 0.01
+
+
+class _MapView(NamedTuple):
+    """A :class:`StaticMap` seen from the car's rear-axle ``pose`` ``f32[3]``: whether the car is
+    within the margin of it now, and touching it now."""
+
+    static_map: StaticMap
+    pose: jnp.ndarray
+    near_now: jnp.ndarray
+    touch_now: jnp.ndarray
+
+
+def _map_view(car: Car, static_map: StaticMap, pose, margin) -> _MapView:
+    now = car.footprint(pose[0], pose[1], pose[2])
+    return _MapView(static_map, pose, static_map.hits(now, margin), static_map.hits(now, CONTACT_SLACK))
+
+
+def _map_meets(car: Car, view: _MapView, x, y, yaw, margin):
+    """Whether the sweep's poses ``(x, y, yaw)`` (car frame, each ``f32[S]``) come within
+    ``margin`` of the map from outside it, or touch it (a car touching it now: overlap it).
+
+    One overlap test: a car outside the margin now is stopped by the larger of the margin and
+    the contact slack (hits grow with the growth); one inside it, where the margin is already
+    crossed, only by contact."""
+    c, s = jnp.cos(view.pose[2]), jnp.sin(view.pose[2])
+    feet = car.footprint(view.pose[0] + c * x - s * y, view.pose[1] + s * x + c * y, view.pose[2] + yaw)
+    contact = jnp.where(view.touch_now, 0.0, CONTACT_SLACK)
+    grow = jnp.where(view.near_now, contact, jnp.maximum(margin, CONTACT_SLACK))
+    return jnp.any(view.static_map.hits(feet, grow))
 
 
 def substitute_grid():
@@ -109,9 +150,11 @@ def _returns(car: Car, ranges, lidar_range, margin, gap):
     return px, py, seen, now, reach
 
 
-def _sweep_meets(car: Car, returns, v, steer, throttle, max_speed, max_accel, dt, repeat: int):
+def _sweep_meets(car: Car, returns, v, steer, throttle, max_speed, max_accel, dt, repeat: int, margin=0.0,
+                 view: _MapView | None = None):
     """Whether the footprint's sweep under ``(steer, throttle)`` held, then a brake, brings one of
-    ``returns`` (:func:`_returns`) within its reach and nearer than it is now."""
+    ``returns`` (:func:`_returns`) within its reach and nearer than it is now, or (with a map
+    ``view``) meets the static map (:func:`_map_meets`)."""
     px, py, seen, now, reach = returns
     offset = car.length * 0.5 - car.rear_overhang
     distances, _ = predicted_travel(v, throttle, max_speed, max_accel, dt, repeat)
@@ -127,7 +170,10 @@ def _sweep_meets(car: Car, returns, v, steer, throttle, max_speed, max_accel, dt
     local_y = -rx * si[:, None] + ry * c[:, None]
     along = _box_distance(local_x, local_y, 0.5 * car.length, 0.5 * car.width)     # [S, R]
     closest = jnp.min(along, axis=0)
-    return jnp.any(seen & (closest < reach) & (closest < now - 1e-3))
+    meets = jnp.any(seen & (closest < reach) & (closest < now - 1e-3))
+    if view is not None:
+        meets = meets | _map_meets(car, view, x, y, yaw, margin)
+    return meets
 
 
 def sweep_hits(car: Car, v, ranges, steer, throttle, *, lidar_range, max_speed, max_accel, dt, margin,
@@ -141,10 +187,13 @@ def sweep_hits(car: Car, v, ranges, steer, throttle, *, lidar_range, max_speed, 
 
 
 def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_accel, dt, margin,
-                  gap=0.0, repeat: int = 1, steer=None, substitute: str = "brake"):
+                  gap=0.0, repeat: int = 1, steer=None, substitute: str = "brake", pose=None,
+                  static_map: StaticMap | None = None):
     """``(action, triggered)``: ``action`` (``f32[2]``), or a brake when :func:`sweep_hits` says
     holding it for ``repeat`` steps and then braking would run into a LiDAR return (with
-    ``substitute="nearest"``: the safe action nearest to it, see the module docstring).
+    ``substitute="nearest"``: the safe action nearest to it, see the module docstring). With a
+    ``static_map`` and the car's rear-axle ``pose`` ``f32[3]`` in it, a sweep that meets the map
+    (module docstring, point 5) triggers it too.
 
     The brake keeps the commanded steering when braking along *its* arc is clear; otherwise it
     keeps ``steer``, the car's current steering (normalised; ``None``: the commanded one). That
@@ -158,7 +207,11 @@ def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_ac
     action = jnp.asarray(action, jnp.float32)
     clean, _ = sanitize_action(action)
     returns = _returns(car, ranges, lidar_range, margin, gap)
-    meets = lambda throttle: _sweep_meets(car, returns, v, clean[0], throttle, max_speed, max_accel, dt, repeat)
+    if static_map is not None and pose is None:
+        raise ValueError("shield_action: a static_map needs the car's pose")
+    view = None if static_map is None else _map_view(car, static_map, jnp.asarray(pose, jnp.float32), margin)
+    sweep = lambda s, t: _sweep_meets(car, returns, v, s, t, max_speed, max_accel, dt, repeat, margin, view)
+    meets = lambda throttle: sweep(clean[0], throttle)
     triggered = meets(clean[1])
     brake = brake_throttle(v, max_accel, dt, repeat)
     if steer is None:
@@ -171,7 +224,7 @@ def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_ac
     # The grid's actions count only when their own sweep is clear; the brake, whose arc was
     # cleared, is the fallback (the grid holds braking throttles too, on its own steerings).
     grid = substitute_grid()
-    unsafe = jax.vmap(lambda a: _sweep_meets(car, returns, v, a[0], a[1], max_speed, max_accel, dt, repeat))(grid)
+    unsafe = jax.vmap(lambda a: sweep(a[0], a[1]))(grid)
     distance = jnp.where(unsafe, jnp.inf, jnp.sum((grid - clean) ** 2, axis=-1))
     best = jnp.argmin(distance)
     nearest = jnp.where(jnp.all(unsafe), braked, grid[best])

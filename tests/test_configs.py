@@ -72,11 +72,13 @@ def test_config_equals_its_recipe_before_the_groups(name):
     moved = {**moved, **retrained}
     assert {k: new.get(k, "<missing>") for k in moved} == moved
     # The new keys: the planner's node budget, the Reeds-Shepp finish (off: "none" unless
-    # retrained with it), and the devices the run is split over (all: the same run on any number).
+    # retrained with it), the shield's map check (off unless retrained with it), and the devices
+    # the run is split over (all: the same run on any number).
     assert set(new) - set(moved) == {"demos.max_expansions", "env.finish_reach", "env.finish_margin",
-                                     "env.finish_candidates", "devices"} | ({"env.finish"} - set(retrained))
+                                     "env.finish_candidates", "devices"} | ({"env.finish", "env.shield_map"} - set(retrained))
     assert new["devices"] == 0
     assert new["env.finish"] == retrained.get("env.finish", "none")
+    assert new["env.shield_map"] == retrained.get("env.shield_map", False)
 
 
 def test_sac_mixed_recipe():

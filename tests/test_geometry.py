@@ -243,3 +243,24 @@ def test_wrap_angle_range():
     ends = np.asarray(wrap(f32([math.pi, -math.pi, 3 * math.pi])))
     np.testing.assert_allclose(ends, math.pi, rtol=1e-6)
     assert g.wrap_angle(-math.pi) == pytest.approx(math.pi)       # NumPy / Python path too
+
+
+def test_static_map_hits_is_walls_or_boxes_grown_like_the_reference():
+    """StaticMap.hits: a footprint grown by ``grow`` on every side leaves the lot or overlaps a
+    masked box (the reference's SAT and wall test), on NumPy and JAX arrays alike."""
+    rng = np.random.default_rng(3)
+    boxes = np.stack([rng.uniform(0, 20, 6), rng.uniform(0, 20, 6), rng.uniform(-3, 3, 6),
+                      rng.uniform(0.3, 3, 6), rng.uniform(0.3, 3, 6)], -1)
+    mask = np.array([True, True, True, True, False, True])
+    static_map = g.StaticMap(np.array([20.0, 20.0]), boxes, mask, np.zeros((0, 4, 2)), np.zeros((0,), bool))
+    feet = np.stack([rng.uniform(-1, 21, 400), rng.uniform(-1, 21, 400), rng.uniform(-3, 3, 400),
+                     np.full(400, 3.57), np.full(400, 1.63)], -1)
+    for grow in (0.0, 0.06, 0.5):
+        grown = feet.copy()
+        grown[:, 3:5] += 2 * grow
+        want = np.array([ref.box_outside_lot(f, 20.0, 20.0) or any(ref.boxes_overlap(f, b) for b in boxes[mask])
+                         for f in grown])
+        np.testing.assert_array_equal(static_map.hits(feet, grow), want)
+        jax_map = g.StaticMap(*(jnp.asarray(a) for a in static_map[:5]))
+        np.testing.assert_array_equal(np.asarray(jax.jit(jax_map.hits)(jnp.asarray(feet, jnp.float32), grow)), want)
+    assert 50 < int(want.sum()) < 350         # both outcomes are exercised

@@ -275,3 +275,100 @@ def test_env_shield_substitute_is_wired_and_validated(tmp_path):
     assert moved["brake"] < 0.05 < 0.5 < moved["nearest"]
     with pytest.raises(ValueError, match="shield_substitute"):
         jaxpark.make("mixed", shield=True, shield_substitute="swerve")
+
+
+# ---------------------------------------------------------------------------------------------
+# The map check (EnvConfig.shield_map): the same sweep against the lot's static map.
+
+BLIND = jnp.full((32,), 10.0)          # a LiDAR that sees nothing: only the map can trigger
+NO_POLYGONS = (jnp.zeros((0, 4, 2)), jnp.zeros((0,), bool))
+
+
+def _map(boxes=(), polygons=None):
+    boxes = jnp.asarray(boxes, jnp.float32).reshape(-1, 5)
+    polys = NO_POLYGONS if polygons is None else (jnp.asarray(polygons, jnp.float32),
+                                                  jnp.ones((len(polygons),), bool))
+    return shield.StaticMap(jnp.array([20.0, 20.0]), boxes, jnp.ones((boxes.shape[0],), bool), *polys)
+
+
+def _map_action(static_map, v, action, pose=(4.0, 8.0, 0.0), margin=0.06, **kw):
+    return shield.shield_action(CAR, jnp.float32(v), BLIND, jnp.asarray(action, jnp.float32), margin=margin,
+                                pose=jnp.asarray(pose, jnp.float32), static_map=static_map, **LIMITS, **kw)
+
+
+def test_the_map_brakes_for_a_box_or_polygon_the_lidar_does_not_see():
+    front = 4.0 + float(CAR.length) - float(CAR.rear_overhang)         # the bumper's x at pose (4, 8, 0)
+    box = [front + 1.0 + 0.25, 8.0, 0.0, 0.5, 0.5]                     # its near face 1 m ahead
+    triangle = [[front + 1.0, 8.0], [front + 1.6, 7.6], [front + 1.6, 8.4]]
+    for static_map in (_map([box]), _map(polygons=[triangle + [triangle[-1]]])):
+        _, hit = shield.shield_action(CAR, jnp.float32(2.0), BLIND, jnp.array([0.0, 1.0]), margin=0.06, **LIMITS)
+        assert not bool(hit)                                             # the LiDAR alone lets it go
+        out, hit = _map_action(static_map, 2.0, [0.0, 1.0])              # 2 m/s needs 1 m to stop
+        assert bool(hit) and float(out[1]) == -1.0
+        _, hit = _map_action(static_map, 0.5, [0.0, 1.0])                # slow enough to stop in time
+        assert not bool(hit)
+    # the lot's walls are on the map: 0.5 m behind the rear bumper, reversing at 1.5 m/s
+    _, hit = _map_action(_map(), -1.5, [0.0, -1.0], pose=(float(CAR.rear_overhang) + 0.5, 8.0, 0.0))
+    assert bool(hit)
+    with pytest.raises(ValueError, match="pose"):
+        shield.shield_action(CAR, jnp.float32(0.0), BLIND, jnp.zeros(2), margin=0.06, static_map=_map(), **LIMITS)
+
+
+def test_the_map_lets_a_car_inside_the_margin_drive_along_but_not_into_it():
+    """A neighbour 3 cm beside the left door (inside the 6 cm margin): driving straight along
+    at 1 m/s is allowed, turning into it is not; a car 10 cm away may not come within 6 cm."""
+    def neighbour(gap):
+        centre = 4.0 + 0.5 * float(CAR.length) - float(CAR.rear_overhang)
+        return _map([[centre, 8.0 + 0.5 * float(CAR.width) + gap + 0.5, 0.0, 3.0, 1.0]])
+    _, hit = _map_action(neighbour(0.03), 1.0, [0.0, 0.5], repeat=3)
+    assert not bool(hit)
+    _, hit = _map_action(neighbour(0.03), 1.0, [1.0, 0.5], repeat=3)                # steering left: into it
+    assert bool(hit)
+    _, hit = _map_action(neighbour(0.10), 1.0, [0.0, 0.5], repeat=3)
+    assert not bool(hit)
+    _, hit = _map_action(neighbour(0.10), 1.0, [1.0, 0.5], repeat=3)                # left would bring it within 6 cm
+    assert bool(hit)
+    # the nearest substitute of the blocked left turn is a clear action, and drives along it
+    out, hit = _map_action(neighbour(0.03), 1.0, [1.0, 0.5], repeat=3, substitute="nearest")
+    assert bool(hit) and not bool(_map_action(neighbour(0.03), 1.0, out, repeat=3)[1])
+
+
+def test_whatever_the_map_lets_through_does_not_hit_the_map():
+    """Soundness against an independent NumPy model: random boxes around the car, random speeds
+    and actions; every action the map check clears, held for the decision's 3 steps and then
+    braked to a stop (tests/reference.py's bicycle model), keeps the footprint off every box."""
+    import reference as ref
+
+    rng = np.random.default_rng(7)
+    rc = ref.ref_car(CAR)
+    decide = jax.jit(lambda m, v, a: _map_action(m, v, a, repeat=3)[1])
+    cleared = 0
+    for trial in range(300):
+        boxes = np.stack([rng.uniform(-2.0, 7.0, 4) + 4.0, rng.uniform(-3.0, 3.0, 4) + 8.0, rng.uniform(-np.pi, np.pi, 4),
+                          rng.uniform(0.2, 2.0, 4), rng.uniform(0.2, 2.0, 4)], -1)
+        start = rc.footprint(4.0, 8.0, 0.0)
+        boxes = boxes[[not ref.boxes_overlap(start, b) for b in boxes]]
+        v = float(rng.uniform(-2.5, 2.5))
+        action = rng.uniform(-1.0, 1.0, 2)
+        if bool(decide(_map(boxes), v, action)):
+            continue
+        cleared += 1
+        x, y, yaw = 4.0, 8.0, 0.0
+        for k in range(40):           # 3 held steps, then the brake until the car stands
+            a = action if k < 3 else np.array([action[0], float(shield.brake_throttle(jnp.float32(v), 2.0, 0.1))])
+            x, y, yaw, v, _ = ref.bicycle_step(rc, x, y, yaw, v, a)
+            foot = rc.footprint(x, y, yaw)
+            assert not any(ref.boxes_overlap(foot, b) for b in boxes), (trial, k)
+            if k >= 3 and abs(v) < 1e-6:
+                break
+    assert cleared > 100          # the check is not vacuous: most random actions are cleared
+
+
+def test_env_shield_map_is_wired_and_validated(tmp_path):
+    """The thin pole that 8 LiDAR rays miss (see above) stops a car whose shield reads the map."""
+    case = casekit.thin_pole_case(tmp_path)
+    kw = dict(lidar_noise=0.0, n_rays=8, grid_size=1, shield=True)
+    assert casekit.collides_at_full_throttle(jaxpark.make("perpendicular", **kw), case)
+    assert not casekit.collides_at_full_throttle(jaxpark.make("perpendicular", shield_map=True, **kw), case)
+    with pytest.raises(ValueError, match="shield_map needs shield: true"):
+        jaxpark.make("perpendicular", shield_map=True)
