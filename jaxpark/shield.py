@@ -213,19 +213,23 @@ def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_ac
     sweep = lambda s, t: _sweep_meets(car, returns, v, s, t, max_speed, max_accel, dt, repeat, margin, view)
     meets = lambda throttle: sweep(clean[0], throttle)
     triggered = meets(clean[1])
-    brake = brake_throttle(v, max_accel, dt, repeat)
-    if steer is None:
-        keep = action[0]
-    else:
-        keep = jnp.where(meets(brake), jnp.clip(steer, -1.0, 1.0), action[0])
-    braked = jnp.stack([keep, brake]).astype(jnp.float32)
-    if substitute == "brake":
-        return jnp.where(triggered, braked, action), triggered
-    # The grid's actions count only when their own sweep is clear; the brake, whose arc was
-    # cleared, is the fallback (the grid holds braking throttles too, on its own steerings).
-    grid = substitute_grid()
-    unsafe = jax.vmap(lambda a: sweep(a[0], a[1]))(grid)
-    distance = jnp.where(unsafe, jnp.inf, jnp.sum((grid - clean) ** 2, axis=-1))
-    best = jnp.argmin(distance)
-    nearest = jnp.where(jnp.all(unsafe), braked, grid[best])
-    return jnp.where(triggered, nearest, action), triggered
+
+    def replacement(_):
+        brake = brake_throttle(v, max_accel, dt, repeat)
+        if steer is None:
+            keep = action[0]
+        else:
+            keep = jnp.where(meets(brake), jnp.clip(steer, -1.0, 1.0), action[0])
+        braked = jnp.stack([keep, brake]).astype(jnp.float32)
+        if substitute == "brake":
+            return braked
+        # The grid's actions count only when their own sweep is clear; the brake, whose arc was
+        # cleared, is the fallback (the grid holds braking throttles too, on its own steerings).
+        grid = substitute_grid()
+        unsafe = jax.vmap(lambda a: sweep(a[0], a[1]))(grid)
+        distance = jnp.where(unsafe, jnp.inf, jnp.sum((grid - clean) ** 2, axis=-1))
+        return jnp.where(jnp.all(unsafe), braked, grid[jnp.argmin(distance)])
+
+    # A real branch when one lot is driven (plan, Table II): the replacement is searched only
+    # when the action is blocked; under vmap both sides run.
+    return jax.lax.cond(triggered, replacement, lambda _: action, None), triggered
