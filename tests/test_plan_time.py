@@ -113,3 +113,26 @@ def test_plan_time_rejects_unknown_method(tmp_path):
     with pytest.raises(SystemExit) as e:
         plan_time.main(["--methods", "ppo", "--n", "1"])
     assert e.value.code == 2
+
+
+def test_plan_time_set_deploys_the_learned_policies_in_a_changed_env(monkeypatch, capsys):
+    plan_time = _load_plan_time()
+    seen = []
+
+    class Recording(StandInPolicy):
+        def with_env(self, overrides):
+            seen.append(list(overrides))
+            return self
+
+    standin = types.ModuleType("jaxpark.policies")
+    standin.load_policy = lambda d: Recording("sac")
+    monkeypatch.setitem(sys.modules, "jaxpark.policies", standin)
+    plan_time.load_learned("policies/sac_mixed", "sac", None, True, ["shield_map=true"])
+    plan_time.load_learned("policies/sac_mixed", "sac", None, False)
+    assert seen == [["shield_map=true", "finish=reeds_shepp"], ["finish=none"]]
+    # a bad override is refused before anything runs, naming the key
+    for bad, words in ((["--set", "bogus=1"], "unknown key 'bogus'"), (["--set", "shield_map"], "key=value"),
+                       (["--set", "shield_margin=-1"], "shield_margin must be >= 0")):
+        with pytest.raises(SystemExit) as e:
+            plan_time.main(["--methods", "sac", "--n", "1", *bad])
+        assert e.value.code == 2 and words in capsys.readouterr().err
