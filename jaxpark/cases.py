@@ -85,8 +85,10 @@ class Case:
 
     def static_map(self, box_trig=None) -> geometry.StaticMap:
         """The lot's walls and static obstacles as one :class:`jaxpark.geometry.StaticMap`
-        (``box_trig``: the boxes' cached cos and sin, optional)."""
-        return geometry.StaticMap(self.lot, *self.static_obstacles(), box_trig)
+        (``box_trig``: optional cached cos and sin of the boxes, the static ones first, e.g. a
+        state's ``box_trig`` ``f32[2, N + M]``; only the static ones are kept)."""
+        static_trig = None if box_trig is None else box_trig[:, :self.obstacles.shape[0]]
+        return geometry.StaticMap(self.lot, *self.static_obstacles(), static_trig)
 
     def strip(self) -> "Case":
         """The same arrays without metadata (so jitted functions don't retrace per name)."""

@@ -32,7 +32,6 @@ from jaxpark import sharding
 from jaxpark.cases import Case, common_capacity, pad_case, stack_cases
 from jaxpark.env import EnvParams, State, advance, observe_state, reset_env, reset_to
 from jaxpark.finish import plan_finish
-from jaxpark.geometry import split_trig
 from jaxpark.shield import shield_action
 from jaxpark.trajectory import Trajectory
 
@@ -53,8 +52,7 @@ def shielded_action(params: EnvParams, state: State, action, repeat: int = 1):
     ranges = state.info["lidar"][::params.scan_rays // params.shield_scan]
     static_map = None
     if params.shield_map:  # the lot's static map too: what the finish and Hybrid A* plan on
-        trig = split_trig(state.box_trig, state.case.obstacles.shape[0])
-        static_map = state.case.static_map(None if trig is None else trig[0])
+        static_map = state.case.static_map(state.box_trig)
     return shield_action(car, vehicle.v, ranges, action,
                          lidar_range=params.lidar_range, max_speed=params.max_speed, max_accel=params.max_accel,
                          dt=params.dt, margin=params.shield_margin, gap=params.shield_gap, repeat=repeat,

@@ -175,7 +175,7 @@ def _search(params, state, repeat: int) -> FinishPlan:
     samples = reeds_shepp.sample_paths_jax(pose, cand.types, cand.lengths, radius, CHECK_STEP, n_check)
     feet = car.footprint(samples.pose[..., 0], samples.pose[..., 1], samples.pose[..., 2])
     trig = geometry.split_trig(state.box_trig, case.obstacles.shape[0])
-    static_map = case.static_map(None if trig is None else trig[0])
+    static_map = case.static_map(state.box_trig)
     clear = in_reach & ~jnp.any(static_map.hits(feet, params.finish_margin) & samples.mask, axis=-1)
 
     n_steps = params.finish_steps

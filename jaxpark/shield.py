@@ -64,32 +64,30 @@ CONTACT_SLACK = 0.01
 
 
 class _MapView(NamedTuple):
-    """A :class:`StaticMap` seen from the car's rear-axle ``pose`` ``f32[3]``: whether the car is
-    within the margin of it now, and touching it now."""
+    """A :class:`StaticMap` seen from the car's rear-axle ``pose`` ``f32[3]``, with ``grow``, the
+    growth (m) of the footprint that meets the map: the larger of the margin and the contact
+    slack for a car outside the margin now (hits grow with the growth); for one inside it, where
+    the margin is already crossed, the contact slack, or 0 if it touches the map already."""
 
     static_map: StaticMap
     pose: jnp.ndarray
-    near_now: jnp.ndarray
-    touch_now: jnp.ndarray
+    grow: jnp.ndarray
 
 
 def _map_view(car: Car, static_map: StaticMap, pose, margin) -> _MapView:
     now = car.footprint(pose[0], pose[1], pose[2])
-    return _MapView(static_map, pose, static_map.hits(now, margin), static_map.hits(now, CONTACT_SLACK))
+    contact = jnp.where(static_map.hits(now, CONTACT_SLACK), 0.0, CONTACT_SLACK)
+    grow = jnp.where(static_map.hits(now, margin), contact, jnp.maximum(margin, CONTACT_SLACK))
+    return _MapView(static_map, pose, grow)
 
 
-def _map_meets(car: Car, view: _MapView, x, y, yaw, margin):
+def _map_meets(car: Car, view: _MapView, x, y, yaw):
     """Whether the sweep's poses ``(x, y, yaw)`` (car frame, each ``f32[S]``) come within
-    ``margin`` of the map from outside it, or touch it (a car touching it now: overlap it).
-
-    One overlap test: a car outside the margin now is stopped by the larger of the margin and
-    the contact slack (hits grow with the growth); one inside it, where the margin is already
-    crossed, only by contact."""
+    the margin of the map from outside it, or touch it (a car touching it now: overlap it):
+    one overlap test of the footprints grown by ``view.grow``."""
     c, s = jnp.cos(view.pose[2]), jnp.sin(view.pose[2])
     feet = car.footprint(view.pose[0] + c * x - s * y, view.pose[1] + s * x + c * y, view.pose[2] + yaw)
-    contact = jnp.where(view.touch_now, 0.0, CONTACT_SLACK)
-    grow = jnp.where(view.near_now, contact, jnp.maximum(margin, CONTACT_SLACK))
-    return jnp.any(view.static_map.hits(feet, grow))
+    return jnp.any(view.static_map.hits(feet, view.grow))
 
 
 def substitute_grid():
@@ -150,7 +148,7 @@ def _returns(car: Car, ranges, lidar_range, margin, gap):
     return px, py, seen, now, reach
 
 
-def _sweep_meets(car: Car, returns, v, steer, throttle, max_speed, max_accel, dt, repeat: int, margin=0.0,
+def _sweep_meets(car: Car, returns, v, steer, throttle, max_speed, max_accel, dt, repeat: int,
                  view: _MapView | None = None):
     """Whether the footprint's sweep under ``(steer, throttle)`` held, then a brake, brings one of
     ``returns`` (:func:`_returns`) within its reach and nearer than it is now, or (with a map
@@ -172,7 +170,7 @@ def _sweep_meets(car: Car, returns, v, steer, throttle, max_speed, max_accel, dt
     closest = jnp.min(along, axis=0)
     meets = jnp.any(seen & (closest < reach) & (closest < now - 1e-3))
     if view is not None:
-        meets = meets | _map_meets(car, view, x, y, yaw, margin)
+        meets = meets | _map_meets(car, view, x, y, yaw)
     return meets
 
 
@@ -210,7 +208,7 @@ def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_ac
     if static_map is not None and pose is None:
         raise ValueError("shield_action: a static_map needs the car's pose")
     view = None if static_map is None else _map_view(car, static_map, jnp.asarray(pose, jnp.float32), margin)
-    sweep = lambda s, t: _sweep_meets(car, returns, v, s, t, max_speed, max_accel, dt, repeat, margin, view)
+    sweep = lambda s, t: _sweep_meets(car, returns, v, s, t, max_speed, max_accel, dt, repeat, view)
     meets = lambda throttle: sweep(clean[0], throttle)
     triggered = meets(clean[1])
 
