@@ -138,8 +138,8 @@ def test_averaged_actor_is_a_mean_then_an_ema_and_is_what_ships():
     assert int(agent.avg_count) == 6
     assert avg.export(agent) is agent.actor_avg and avg.variants(agent)["online"] is agent.actor
     # The average never feeds back: the online update is the one without it.
-    new_plain, _ = plain.update(plain.init(jax.random.PRNGKey(2), D), _batch(), jax.random.PRNGKey(0))
-    new_avg, _ = avg.update(avg.init(jax.random.PRNGKey(2), D), _batch(), jax.random.PRNGKey(0))
+    new_plain, _ = jax.jit(plain.update)(plain.init(jax.random.PRNGKey(2), D), _batch(), jax.random.PRNGKey(0))
+    new_avg, _ = upd(avg.init(jax.random.PRNGKey(2), D), jax.random.PRNGKey(0))
     np.testing.assert_array_equal(leaf(new_plain.actor), leaf(new_avg.actor))
     assert new_plain.actor_avg is None and plain.export(new_plain) is new_plain.actor and plain.variants(new_plain) == {}
     with pytest.raises(ValueError, match="policy_avg must be in"):

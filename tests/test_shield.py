@@ -175,9 +175,11 @@ def test_rollout_drives_through_the_shield_like_the_env(tmp_path):
     env = jaxpark.make("perpendicular", lidar_noise=0.0, shield=True, max_steps=60)
     rows = make_rollout(env.params, lambda obs: jnp.array([0.0, 1.0]), action_repeat=2)(case, jax.random.key(3))
     assert not bool(rows["collision"]) and int(rows["steps"]) == 60
+    decide = jax.jit(lambda s, i: _observed(env.params, advance_held(env.params, s, jnp.array([0.0, 1.0]), 2),
+                                            jax.random.fold_in(s.key, i)))
     s = env.reset_to(case, jax.random.key(3))
     for i in range(30):
-        s = _observed(env.params, advance_held(env.params, s, jnp.array([0.0, 1.0]), 2), jax.random.fold_in(s.key, i))
+        s = decide(s, i)
         np.testing.assert_allclose(float(rows["x"][2 * (i + 1)]), float(s.vehicle.x), atol=1e-5)
 
 
