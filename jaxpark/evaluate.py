@@ -9,7 +9,8 @@ verify those trajectories too). The JSON (DESIGN.md §7) holds ``n, strict_succe
 loose_success, collision_rate, timeout_rate, mean_steps, per_case[{name, strict, loose,
 collision, steps}]`` plus timing (``compile_s``, ``plan_ms_per_case``). ``--set KEY=VALUE`` deploys the policy in a
 changed env (a stronger safety shield, no sensor noise, ...) without retraining; the overrides
-are recorded in the JSON as ``env_overrides``; ``--finish none|reeds_shepp`` turns the
+are recorded in the JSON as ``env_overrides`` (applied after the policy's own ``deploy_env``,
+recorded as ``deploy_env``); ``--finish none|reeds_shepp`` turns the
 Reeds-Shepp finish off or on whatever the policy was trained with (default: as trained).
 """
 
@@ -125,6 +126,8 @@ def main(argv=None) -> int:
         return 2
     result = evaluate(policy, cases, seed=args.seed, check=check, batch=args.batch)
     result["source"] = args.cases or f"{args.scenario} x {args.episodes} (seed {args.seed})"
+    if getattr(policy, "deploy_env", ()):   # the policy's own deployment overrides, applied before --set
+        result["deploy_env"] = list(policy.deploy_env)
     if overrides:
         result["env_overrides"] = overrides
     print(json.dumps({k: v for k, v in result.items() if k not in ("per_case", "path_quality")}))

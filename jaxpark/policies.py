@@ -9,6 +9,9 @@ A policy directory is written by ``python -m jaxpark.train`` (``OUT/policy``, se
 :func:`jaxpark.checkpoint.export_policy`): ``policy.json`` holds the training config (the nested
 :class:`~jaxpark.agents.config.TrainConfig`), from which the algorithm's registry entry
 (:func:`jaxpark.agents.core.make_algorithm`) rebuilds the network that ``params.msgpack`` fills.
+The policy runs in the env it was trained in, with the config's ``deploy_env`` overrides (the
+shipped SAC policies: ``shield_map=true``, the shield also reads the lot's map);
+:meth:`LoadedPolicy.with_env` changes it further.
 """
 
 from __future__ import annotations
@@ -29,7 +32,9 @@ from jaxpark.env import EnvConfig, make_params
 
 @dataclasses.dataclass
 class LoadedPolicy:
-    """A trained policy: ``act(obs f32[..., D]) -> f32[..., 2]`` is deterministic and jittable."""
+    """A trained policy: ``act(obs f32[..., D]) -> f32[..., 2]`` is deterministic and jittable.
+    ``env_config`` is the env it is deployed in: the one it was trained in
+    (``train_config.env``) with the config's ``deploy_env`` overrides applied."""
 
     method: str
     env_config: EnvConfig
@@ -52,6 +57,12 @@ class LoadedPolicy:
         """The policy's decision interval in env steps: hold each action this many ``dt`` steps
         (``TrainConfig.action_repeat``; pass it to :func:`jaxpark.make_rollout`)."""
         return int(self.train_config.action_repeat)
+
+    @property
+    def deploy_env(self) -> tuple[str, ...]:
+        """The env overrides (``KEY=VALUE``) the policy's config deploys it with, already in
+        ``env_config`` (``TrainConfig.deploy_env``; empty: as trained)."""
+        return tuple(self.train_config.deploy_env)
 
     @property
     def obs_dim(self) -> int:
@@ -82,6 +93,7 @@ def load_policy(directory: str | os.PathLike) -> LoadedPolicy:
     """Loads ``directory`` (``policy.json`` + ``params.msgpack``); a ``ValueError`` whose one line
     names the path and says what is wrong when it is not a policy."""
     from jaxpark.agents import TrainConfig, make_algorithm
+    from jaxpark.agents.config import deployed_env
     from jaxpark.agents.core import algorithm_names
 
     directory = os.fspath(directory)
@@ -125,5 +137,9 @@ def load_policy(directory: str | os.PathLike) -> LoadedPolicy:
         detail = f" (an array of shape {bad[0][1]} where the network has {bad[0][0]})" if bad else ""
         raise ValueError(f"{params_path} does not match the network in policy.json{detail}")
     params = jax.tree_util.tree_map(jnp.asarray, params)
-    return LoadedPolicy(method=method, env_config=config.env, train_config=config, params=params, path=directory,
+    try:
+        env_config = deployed_env(config)
+    except ValueError as e:
+        raise ValueError(f"{meta_path} config: {e}") from None
+    return LoadedPolicy(method=method, env_config=env_config, train_config=config, params=params, path=directory,
                         _act=algo.policy)

@@ -47,3 +47,12 @@ def test_shipped_policy_parks_the_case_files_as_recorded(name):
     result = evaluate(policy, cases, seed=12345, batch=len(cases))
     parked = sum(c["strict"] for c in result["per_case"])
     assert (result["n"], parked) == (20, strict), [c["name"] for c in result["per_case"] if not c["strict"]]
+
+
+@pytest.mark.parametrize("name", ["sac_perpendicular", "sac_parallel", "sac_mixed"])
+def test_shipped_sac_policies_deploy_with_the_map_shield(name):
+    """Trained without it, deployed with it (their configs' ``deploy_env``, docs/results.md §12):
+    the numbers above and in the README are of the shield that also reads the lot's map."""
+    policy = load_policy(os.path.join(ROOT, "policies", name))
+    assert policy.deploy_env == policy.train_config.deploy_env == ("shield_map=true",)
+    assert policy.env_config.shield_map and not policy.train_config.env.shield_map

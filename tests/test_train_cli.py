@@ -94,6 +94,10 @@ def test_the_policy_loader_says_what_is_wrong_in_words(tmp_path):
         (policy("p10", params=b"\xc1\xc1\xc1"), "p10/params.msgpack: not a msgpack file (truncated or corrupt"),
         (policy("p11", params=open(os.path.join(root, "params.msgpack"), "rb").read()[:300]),
          "p11/params.msgpack: not a msgpack file (truncated or corrupt"),
+        (policy("p12", {**good, "config": {**good["config"], "deploy_env": ["n_rays=64"]}}),
+         "p12/policy.json config: deploy_env n_rays=64 changes the observation from 105 to 137 numbers"),
+        (policy("p13", {**good, "config": {**good["config"], "deploy_env": ["shield_mapp=true"]}}),
+         "p13/policy.json config: deploy_env shield_mapp: unknown key 'shield_mapp'"),
     ]
     for path, message in cases:
         with pytest.raises(ValueError) as e:
@@ -208,6 +212,39 @@ def test_evaluate_deploys_a_policy_in_a_changed_env(run_dir, tmp_path, capsys):
     assert evaluate.main(["--policy", policy, "--scenario", "perpendicular", "--set", "shield=true",
                           "--set", "shield_rays=12"]) == 2
     assert "shield_rays must be 0 or a multiple of n_rays" in capsys.readouterr().err
+
+
+def test_deploy_env_is_the_env_the_exported_policy_runs_in(run_dir, tmp_path, capsys):
+    """A config's ``deploy_env`` travels with the exported policy: ``load_policy`` deploys it in
+    the trained env with those overrides (``train_config.env`` stays as trained), ``evaluate``
+    records them and ``--set`` goes on top; a deploy_env the policy could not run in is refused
+    before a run starts."""
+    import shutil
+
+    from jaxpark import evaluate, train
+    from jaxpark.policies import load_policy
+    policy = tmp_path / "policy"
+    shutil.copytree(run_dir / "out" / "policy", policy)
+    meta = json.loads((policy / "policy.json").read_text())
+    assert meta["config"]["deploy_env"] == []                  # the tiny run's config has none
+    meta["config"]["deploy_env"] = ["shield=true", "shield_map=true"]
+    (policy / "policy.json").write_text(json.dumps(meta))
+    loaded = load_policy(policy)
+    assert loaded.env_config.shield and loaded.env_config.shield_map and loaded.env_params().shield_map
+    assert not loaded.train_config.env.shield and not loaded.train_config.env.shield_map
+    js = tmp_path / "eval.json"
+    base = ["--policy", str(policy), "--scenario", "perpendicular", "--episodes", "2", "--json", str(js)]
+    assert evaluate.main(base) == 0
+    res = json.loads(js.read_text())
+    assert res["deploy_env"] == ["shield=true", "shield_map=true"] and "env_overrides" not in res
+    assert not loaded.with_env(["shield_map=false"]).env_config.shield_map
+    out = str(tmp_path / "run")
+    for bad, message in ((["deploy_env=[n_rays=16]"], "deploy_env n_rays=16 changes the observation"),
+                         (["deploy_env=[shield_map=true]"], "shield_map needs shield: true"),
+                         (["deploy_env=[shield_map]"], "deploy_env: expected key=value")):
+        assert train.main(["--config", str(run_dir / "tiny.yaml"), "--out", out, *sum((["--set", b] for b in bad), [])]) == 2
+        assert message in capsys.readouterr().err
+    assert not os.path.exists(out)
 
 
 def test_finish_flag_turns_the_finish_on_and_off(run_dir, tmp_path, capsys):

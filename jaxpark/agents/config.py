@@ -135,6 +135,9 @@ class TrainConfig:
     devices: int = 0                    # devices per process the lots and batches are split over
                                         # (0: all that divide num_envs, batch_size and eval_episodes)
     env: EnvConfig = EnvConfig()        # the environment (jaxpark.env.EnvConfig)
+    deploy_env: tuple[str, ...] = ()    # env overrides (KEY=VALUE) the exported policy is deployed with:
+                                        # evaluate, plan, render and Table II run it so; training and its
+                                        # evaluations use env as it is
     demos: DemoConfig = DemoConfig()    # Hybrid A* demonstrations
     curriculum: CurriculumConfig = CurriculumConfig()  # reverse curriculum of start poses
     sac: SACConfig | None = None        # SAC keys (algo sac only)
@@ -193,6 +196,10 @@ def train_config_problems(config: TrainConfig) -> list[str]:
     if config.n_step > 1 and config.num_envs >= 1 and config.buffer_size % config.num_envs:
         bad.append(f"buffer_size ({config.buffer_size}) must be a multiple of num_envs ({config.num_envs}) "
                    f"for n_step > 1: a lot's transitions sit num_envs rows apart")
+    try:
+        deployed_env(config)
+    except ValueError as e:
+        bad.append(str(e))
     d = config.demos
     if d.enabled:
         for key in ("n_lots", "max_expansions", "max_plan_steps"):
@@ -232,6 +239,30 @@ def train_config_problems(config: TrainConfig) -> list[str]:
     return bad
 
 
+def deployed_env(config: TrainConfig) -> EnvConfig:
+    """The env a policy trained with ``config`` is deployed in: ``config.env`` with the
+    ``config.deploy_env`` overrides applied. ``ValueError`` naming ``deploy_env`` when an override
+    is not ``KEY=VALUE`` on an :class:`EnvConfig` key, or changes the observation the network reads."""
+    from jaxpark.config import apply_overrides
+    from jaxpark.env import make_params
+
+    if not config.deploy_env:
+        return config.env
+    try:
+        env = apply_overrides(config.env, config.deploy_env, "deploy_env")
+    except ConfigError as e:
+        raise ValueError(str(e)) from None
+    try:
+        after = make_params(env).obs_dim
+    except ValueError as e:
+        raise ValueError(f"deploy_env {' '.join(config.deploy_env)}: {e}") from None
+    before = make_params(config.env).obs_dim
+    if after != before:
+        raise ValueError(f"deploy_env {' '.join(config.deploy_env)} changes the observation from {before} to "
+                         f"{after} numbers; a policy cannot be deployed where it cannot read what it sees")
+    return env
+
+
 def check_train_config(config: TrainConfig) -> None:
     """Raises ``ValueError`` naming the key of the first impossible :class:`TrainConfig` value
     (all of them: :func:`train_config_problems`)."""
@@ -241,5 +272,5 @@ def check_train_config(config: TrainConfig) -> None:
 
 
 __all__ = ["TrainConfig", "SACConfig", "DQNConfig", "CurriculumConfig", "DemoConfig", "ALGO_GROUPS",
-           "steps_per_iteration", "check_train_config",
+           "steps_per_iteration", "check_train_config", "deployed_env",
            "train_config_problems", "OBS_DTYPES"]
