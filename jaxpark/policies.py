@@ -26,7 +26,7 @@ import numpy as np
 from flax import serialization
 
 from jaxpark.checkpoint import read_policy
-from jaxpark.config import ConfigError, apply_overrides, from_dict
+from jaxpark.config import ConfigError, from_dict
 from jaxpark.env import EnvConfig, make_params
 
 
@@ -75,18 +75,13 @@ class LoadedPolicy:
         """This policy deployed in a changed env: ``overrides`` are ``key=value`` strings on its
         :class:`EnvConfig` (``shield=true``, ``shield_rays=128``, ``lidar_noise=0``). The network
         is unchanged, so an override that changes the observation's size is refused."""
-        overrides = list(overrides)
-        if not overrides:
-            return self
+        from jaxpark.agents.config import env_with_overrides
+
         try:
-            env_config = apply_overrides(self.env_config, overrides, "env override")
-        except ConfigError as e:
-            raise ValueError(str(e)) from None
-        changed = dataclasses.replace(self, env_config=env_config)
-        if changed.obs_dim != self.obs_dim:
-            raise ValueError(f"env override {' '.join(overrides)} changes the observation of {self.path} from "
-                             f"{self.obs_dim} to {changed.obs_dim} numbers; the policy cannot read it")
-        return changed
+            env_config = env_with_overrides(self.env_config, overrides, "env override")
+        except ValueError as e:
+            raise ValueError(f"{self.path}: {e}") from None
+        return self if env_config is self.env_config else dataclasses.replace(self, env_config=env_config)
 
 
 def load_policy(directory: str | os.PathLike) -> LoadedPolicy:

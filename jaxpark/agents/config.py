@@ -239,28 +239,35 @@ def train_config_problems(config: TrainConfig) -> list[str]:
     return bad
 
 
-def deployed_env(config: TrainConfig) -> EnvConfig:
-    """The env a policy trained with ``config`` is deployed in: ``config.env`` with the
-    ``config.deploy_env`` overrides applied. ``ValueError`` naming ``deploy_env`` when an override
-    is not ``KEY=VALUE`` on an :class:`EnvConfig` key, or changes the observation the network reads."""
+def env_with_overrides(env: EnvConfig, overrides, where: str) -> EnvConfig:
+    """``env`` with ``key=value`` ``overrides`` applied, for a policy trained on ``env``: a
+    ``ValueError`` starting with ``where`` when an override is not ``KEY=VALUE`` on an
+    :class:`EnvConfig` key, makes an impossible env, or changes the observation the network reads."""
     from jaxpark.config import apply_overrides
     from jaxpark.env import make_params
 
-    if not config.deploy_env:
-        return config.env
+    overrides = list(overrides)
+    if not overrides:
+        return env
     try:
-        env = apply_overrides(config.env, config.deploy_env, "deploy_env")
+        changed = apply_overrides(env, overrides, where)
     except ConfigError as e:
         raise ValueError(str(e)) from None
     try:
-        after = make_params(env).obs_dim
+        after = make_params(changed).obs_dim
     except ValueError as e:
-        raise ValueError(f"deploy_env {' '.join(config.deploy_env)}: {e}") from None
-    before = make_params(config.env).obs_dim
+        raise ValueError(f"{where} {' '.join(overrides)}: {e}") from None
+    before = make_params(env).obs_dim
     if after != before:
-        raise ValueError(f"deploy_env {' '.join(config.deploy_env)} changes the observation from {before} to "
-                         f"{after} numbers; a policy cannot be deployed where it cannot read what it sees")
-    return env
+        raise ValueError(f"{where} {' '.join(overrides)} changes the observation from {before} to {after} numbers; "
+                         f"the policy cannot read it")
+    return changed
+
+
+def deployed_env(config: TrainConfig) -> EnvConfig:
+    """The env a policy trained with ``config`` is deployed in: ``config.env`` with the
+    ``config.deploy_env`` overrides applied (:func:`env_with_overrides`, errors naming ``deploy_env``)."""
+    return env_with_overrides(config.env, config.deploy_env, "deploy_env")
 
 
 def check_train_config(config: TrainConfig) -> None:
@@ -272,5 +279,5 @@ def check_train_config(config: TrainConfig) -> None:
 
 
 __all__ = ["TrainConfig", "SACConfig", "DQNConfig", "CurriculumConfig", "DemoConfig", "ALGO_GROUPS",
-           "steps_per_iteration", "check_train_config", "deployed_env",
+           "steps_per_iteration", "check_train_config", "deployed_env", "env_with_overrides",
            "train_config_problems", "OBS_DTYPES"]
