@@ -2,7 +2,7 @@
 # 128-ray safety shield (docs/results.md §12).
 base: sac.yaml
 total_steps: 3162112            # the env steps the shipped policies/sac_parallel reached (20 min)
-deploy_env: [shield_map=true]   # deployed, the shield also reads the lot's static map (results §12)
+deploy_env: [shield_map=true, finish_detour=1.0]   # deployed: the shield reads the lot's map, the finish may detour (results §12, §13)
 env:
   scenario: parallel
   finish: reeds_shepp           # a checked Reeds-Shepp path drives the car in once one is clear

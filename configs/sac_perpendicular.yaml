@@ -3,7 +3,7 @@
 # (docs/results.md §12).
 base: sac.yaml
 total_steps: 3080192            # the env steps the shipped policies/sac_perpendicular reached (20 min)
-deploy_env: [shield_map=true]   # deployed, the shield also reads the lot's static map (results §12)
+deploy_env: [shield_map=true, finish_detour=1.0]   # deployed: the shield reads the lot's map, the finish may detour (results §12, §13)
 env:
   scenario: perpendicular
   finish: reeds_shepp           # a checked Reeds-Shepp path drives the car in once one is clear

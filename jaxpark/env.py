@@ -48,7 +48,8 @@ Safety shield (``EnvConfig.shield``, off by default): part of the decision loop
 throttle by a brake when the action would drive the footprint within reach of a LiDAR return
 (``shield_margin`` plus ``shield_gap`` of the angle between rays; see :mod:`jaxpark.shield`), or
 with ``shield_substitute="nearest"`` by the safe action nearest to it; with ``shield_map`` it
-also sweeps the lot's static map (what the finish and Hybrid A* know). ``reward.shield`` is
+also sweeps the lot's map, what the finish knows: the static obstacles (what Hybrid A* knows)
+and the pedestrians, predicted along the car's motion. ``reward.shield`` is
 charged for each such decision. Every driver (``jaxpark.step``, the trainer, ``evaluate``,
 ``plan``) goes through it.
 
@@ -143,12 +144,13 @@ class EnvConfig:
     shield_gap: float = 0.25             # share of the angle between rays a return also covers
     shield_rays: int = 0                 # > n_rays: the shield checks this many rays (a denser scan)
     shield_substitute: str = "brake"     # what replaces a blocked action: "brake" or "nearest" safe action
-    shield_map: bool = False             # also sweep the lot's static map (what the finish and Hybrid A* know)
+    shield_map: bool = False             # also sweep the lot's map and its predicted pedestrians (what the finish knows)
     # The Reeds-Shepp finish (jaxpark.finish): a checked analytic path to the spot once one is clear.
     finish: str = "none"                 # "none" or "reeds_shepp"
     finish_reach: float = 8.0            # m of Reeds-Shepp path to the parked pose at most
     finish_margin: float = 0.05          # m by which the footprint is inflated when a path is checked
     finish_candidates: int = 3           # shortest paths checked per decision, shortest first
+    finish_detour: float = 0.0           # m of one arc or straight tried first when no path is clear (0: none)
     # What "parked" means (strict: all corners in the spot; loose: the centre near it).
     strict_yaw_deg: float = 5.0          # degrees of heading error at most, strict
     strict_speed: float = 0.2            # m/s at most, strict
@@ -210,7 +212,9 @@ class EnvParams:
     finish: bool = struct.field(pytree_node=False, default=False)       # the Reeds-Shepp finish is on
     finish_reach: float = struct.field(pytree_node=False, default=8.0)  # m
     finish_candidates: int = struct.field(pytree_node=False, default=3)
+    finish_detour: float = struct.field(pytree_node=False, default=0.0)  # m
     finish_steps: int = struct.field(pytree_node=False, default=1)      # dt steps a finish plan holds
+    brake_steps: int = struct.field(pytree_node=False, default=1)       # dt steps a full brake from max_speed takes
 
     @property
     def obs_dim(self) -> int:
@@ -250,6 +254,8 @@ def make_params(config: EnvConfig) -> EnvParams:
         raise ValueError(f"env config finish_reach must be in (0, 30] m, got {config.finish_reach}")
     if not (math.isfinite(config.finish_margin) and 0 <= config.finish_margin < 1):
         raise ValueError(f"env config finish_margin must be in [0, 1) m, got {config.finish_margin}")
+    if not (math.isfinite(config.finish_detour) and 0 <= config.finish_detour < config.finish_reach):
+        raise ValueError(f"env config finish_detour must be in [0, finish_reach) m, got {config.finish_detour}")
     if not 1 <= config.finish_candidates <= 44:
         raise ValueError(f"env config finish_candidates must be in [1, 44], got {config.finish_candidates}")
     if config.lidar_reduce not in LIDAR_REDUCTIONS:
@@ -283,8 +289,9 @@ def make_params(config: EnvConfig) -> EnvParams:
         track_moving=config.track_moving, shield_substitute=config.shield_substitute,
         shield_map=bool(config.shield_map),
         finish=config.finish != "none", finish_reach=float(config.finish_reach),
-        finish_candidates=config.finish_candidates,
-        finish_steps=control_steps(config.finish_reach, config.max_accel, config.dt))
+        finish_candidates=config.finish_candidates, finish_detour=float(config.finish_detour),
+        finish_steps=control_steps(config.finish_reach, config.max_accel, config.dt),
+        brake_steps=int(math.ceil(config.max_speed / (config.max_accel * config.dt))) + 1)
     if config.lot_bank < 0:
         raise ValueError(f"env config lot_bank must be >= 0, got {config.lot_bank}")
     if config.lot_bank:

@@ -13,8 +13,14 @@ instead of needing an S-bend that touches a neighbour):
   against the lot's static boxes and walls (the map Hybrid A* gets: a cone between two LiDAR
   rays is on it);
 - **moving**: the footprint at every ``dt`` of the speed profile the car will drive against the
-  moving obstacles predicted by the simulator's own motion law (:mod:`jaxpark.pedestrians`),
-  each inflated by ``PEDESTRIAN_MARGIN``.
+  moving obstacles predicted by the simulator's own motion law
+  (:meth:`jaxpark.pedestrians.Pedestrians.meet`), each inflated by ``PEDESTRIAN_MARGIN``.
+
+When none of them is clear and ``finish_detour`` is set (metres), the car tries one move first:
+:func:`detour_paths` (``finish_detour`` metres forward or in reverse on a left arc, a straight
+or a right arc, then one of the ``DETOUR_CANDIDATES`` shortest Reeds-Shepp paths from there),
+checked the same way. A car wedged beside a neighbour, whose every direct path swings a corner
+into it, backs off or pulls forward first.
 
 The first statically clear path is driven if no pedestrian is predicted on it: the decision's
 ``repeat`` steps get that path's per-``dt`` steering and throttle
@@ -36,7 +42,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxpark import geometry, reeds_shepp
-from jaxpark.pedestrians import move_obstacles
+from jaxpark.pedestrians import Pedestrians
 
 FINISHES = ("none", "reeds_shepp")
 #: Paths are planned at this multiple of the car's minimum turning radius: at the radius itself
@@ -60,6 +66,8 @@ TRACKING_SLACK = 0.05
 OVERSHOOT = 0.01
 #: Share of the strict heading tolerance :func:`nearest_parked_pose` may use.
 YAW_SHARE = 0.5
+#: Reeds-Shepp candidates from the end of each detour (``finish_detour``).
+DETOUR_CANDIDATES = 1
 
 
 class FinishPlan(NamedTuple):
@@ -106,32 +114,6 @@ def nearest_parked_pose(car, spot, pose, strict_yaw):
     return jnp.stack([x, y, yaw])
 
 
-def _moving_clear(case, moving, feet, n_active, dt, trig=None):
-    """``bool[]``: the footprints ``[n, 5]`` at steps ``1..n_active`` meet none of the moving
-    boxes ``f32[M, 7]`` as the pedestrian model moves them (yielding to the car on its way).
-
-    A loop over the path's own steps that stops at the first meeting (pedestrians do not
-    interact, so the steps after the path ends cannot change the answer); ``trig``: the cached
-    ``(static, moving)`` cos and sin of the boxes' headings."""
-    static = case.static_obstacles()
-    moving_trig = None if trig is None else trig[1]
-
-    def go_on(carry):
-        i, _, hit = carry
-        return (i < n_active) & ~hit
-
-    def step(carry):
-        i, m, _ = carry
-        foot = feet[i]
-        m = move_obstacles(m, case.lot, dt, static, foot, trig=trig)
-        grown = m[:, :5].at[:, 3:5].add(2.0 * PEDESTRIAN_MARGIN)
-        hit = jnp.any(geometry.boxes_overlap(foot, grown, trig_b=moving_trig) & case.moving_mask)
-        return i + 1, m, hit
-
-    _, _, hit = jax.lax.while_loop(go_on, step, (jnp.zeros((), jnp.int32), moving, jnp.zeros((), bool)))
-    return ~hit
-
-
 def plan_finish(params, state, repeat: int) -> FinishPlan:
     """The finish of ``state`` (see the module docstring) for a decision of ``repeat`` steps.
 
@@ -159,6 +141,26 @@ def _concat(a, b):
     return type(a)(*(jnp.concatenate([u, v], axis=0) for u, v in zip(a, b)))
 
 
+def detour_paths(pose, goal, radius, detour: float, k: int = DETOUR_CANDIDATES) -> reeds_shepp.Candidates:
+    """Paths that first drive one of six detours, ``detour`` metres forward or in reverse on a
+    left arc, a straight or a right arc (at ``radius``), then one of the ``k`` shortest
+    Reeds-Shepp paths from there to ``goal``: ``6 k`` candidates of five segments, shortest first
+    (a word of five segments leaves no room for the detour and is not valid)."""
+    codes = jnp.asarray([reeds_shepp.SEG_L, reeds_shepp.SEG_S, reeds_shepp.SEG_R] * 2, jnp.int32)
+    signed = jnp.asarray([detour] * 3 + [-detour] * 3, jnp.float32)
+    first_types = jnp.zeros((6, reeds_shepp.MAX_SEGMENTS), jnp.int32).at[:, 0].set(codes)
+    first_lengths = jnp.zeros((6, reeds_shepp.MAX_SEGMENTS), jnp.float32).at[:, 0].set(signed)
+    ends = reeds_shepp.path_poses_jax(pose, first_types, first_lengths, radius, jnp.full((6, 1), detour))[0][:, 0]
+    rest = reeds_shepp.candidate_paths_jax(ends, goal, radius, k)                       # [6, k, ...]
+    types = jnp.concatenate([jnp.broadcast_to(codes[:, None, None], (6, k, 1)), rest.types[..., :-1]], -1)
+    lengths = jnp.concatenate([jnp.broadcast_to(signed[:, None, None], (6, k, 1)), rest.lengths[..., :-1]], -1)
+    valid = rest.valid & (rest.lengths[..., -1] == 0.0)
+    length = jnp.where(valid, rest.length + detour, jnp.inf)
+    order = jnp.argsort(length.reshape(-1), stable=True)
+    flat = lambda a: a.reshape((6 * k,) + a.shape[2:])[order]
+    return reeds_shepp.Candidates(types=flat(types), lengths=flat(lengths), length=flat(length), valid=flat(valid))
+
+
 def _search(params, state, repeat: int) -> FinishPlan:
     case, car, vehicle = state.case, state.case.car, state.vehicle
     k, reach = params.finish_candidates, params.finish_reach
@@ -169,14 +171,34 @@ def _search(params, state, repeat: int) -> FinishPlan:
                                               radius, NEAREST_CANDIDATES)
     in_spot = jnp.hypot(pose[0] - goal[0], pose[1] - goal[1]) <= NEAREST_REACH
     cand = _concat(reeds_shepp.candidate_paths_jax(pose, goal, radius, k), nearest._replace(valid=nearest.valid & in_spot))
-    in_reach = cand.valid & (cand.length <= reach)
 
     n_check = reeds_shepp.n_samples_for(params.finish_reach, CHECK_STEP)
-    samples = reeds_shepp.sample_paths_jax(pose, cand.types, cand.lengths, radius, CHECK_STEP, n_check)
-    feet = car.footprint(samples.pose[..., 0], samples.pose[..., 1], samples.pose[..., 2])
     trig = geometry.split_trig(state.box_trig, case.obstacles.shape[0])
     static_map = case.static_map(state.box_trig)
-    clear = in_reach & ~jnp.any(static_map.hits(feet, params.finish_margin) & samples.mask, axis=-1)
+
+    def statically_clear(paths):
+        samples = reeds_shepp.sample_paths_jax(pose, paths.types, paths.lengths, radius, CHECK_STEP, n_check)
+        feet = car.footprint(samples.pose[..., 0], samples.pose[..., 1], samples.pose[..., 2])
+        hits = static_map.hits(feet, params.finish_margin) & samples.mask
+        return paths.valid & (paths.length <= reach) & ~jnp.any(hits, axis=-1)
+
+    clear = statically_clear(cand)
+    if params.finish_detour > 0.0:  # no path clear: one detour first, then Reeds-Shepp
+        def with_detours(_):
+            detours = detour_paths(pose, goal, radius, params.finish_detour)
+            return detours, statically_clear(detours)
+
+        def direct_only(_):
+            n = 6 * DETOUR_CANDIDATES
+            unused = reeds_shepp.Candidates(types=jnp.zeros((n, reeds_shepp.MAX_SEGMENTS), jnp.int32),
+                                            lengths=jnp.zeros((n, reeds_shepp.MAX_SEGMENTS), cand.lengths.dtype),
+                                            length=jnp.full((n,), jnp.inf, cand.length.dtype),
+                                            valid=jnp.zeros((n,), bool))
+            return unused, jnp.zeros((n,), bool)
+
+        # A real branch when one lot is driven: the detours are built only when no path is clear.
+        detours, detour_clear = jax.lax.cond(jnp.any(clear), direct_only, with_detours, None)
+        cand, clear = _concat(cand, detours), jnp.concatenate([clear, detour_clear])
 
     n_steps = params.finish_steps
     max_curvature = jnp.tan(car.max_steer) / car.wheelbase
@@ -189,7 +211,8 @@ def _search(params, state, repeat: int) -> FinishPlan:
         ok = plan.feasible
         if state.moving.shape[0]:  # a pedestrian predicted on the path: no finish this decision
             drive_feet = car.footprint(plan.pose[:, 0], plan.pose[:, 1], plan.pose[:, 2])
-            ok = ok & _moving_clear(case, state.moving, drive_feet, plan.n_active, params.dt, trig)
+            walkers = Pedestrians(state.moving, case.moving_mask, case.lot, case.static_obstacles(), trig)
+            ok = ok & ~walkers.meet(drive_feet, plan.n_active, params.dt, PEDESTRIAN_MARGIN)
         steer = plan.steer[:repeat] / car.max_steer
         throttle = plan.accel[:repeat] / params.max_accel
         return ok, jnp.clip(jnp.stack([steer, throttle], axis=-1), -1.0, 1.0)
@@ -204,5 +227,5 @@ def _search(params, state, repeat: int) -> FinishPlan:
                       candidate=jnp.where(found, pick, -1).astype(jnp.int32))
 
 
-__all__ = ["FINISHES", "RADIUS_SCALE", "CHECK_STEP", "PEDESTRIAN_MARGIN", "NEAREST_CANDIDATES", "FinishPlan",
-           "control_steps", "parked_pose", "nearest_parked_pose", "plan_finish"]
+__all__ = ["FINISHES", "RADIUS_SCALE", "CHECK_STEP", "PEDESTRIAN_MARGIN", "NEAREST_CANDIDATES", "DETOUR_CANDIDATES",
+           "FinishPlan", "control_steps", "parked_pose", "nearest_parked_pose", "detour_paths", "plan_finish"]

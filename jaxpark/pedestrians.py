@@ -19,9 +19,19 @@ The pedestrian model, one ``dt`` at a time (deterministic: no randomness after t
    walks into the car: every collision with one is the car's doing.
 
 Yaw and size are kept. Before 2026-12-16 pedestrians followed rule 1 only.
+
+The model is deterministic and known, so a planner can predict the pedestrians along a motion
+of its own: :func:`first_meeting` moves them step by step beside the car's planned footprints
+(yielding to them as they will) and says whether one comes within a margin. The Reeds-Shepp
+finish checks its paths with it, and the shield's map check (``EnvConfig.shield_map``) its
+held actions.
 """
 
 from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
 
 from jaxpark import geometry
 
@@ -73,3 +83,50 @@ def move_obstacles(moving, lot, dt, static=None, car=None, yield_margin: float =
         towards = xp.sum(vel * (car[:2] - pos), axis=1) > 0.0
         ahead = xp.where((near & towards)[:, None], pos, ahead)
     return xp.concatenate([ahead, shape, vel], axis=1)
+
+
+def first_meeting(moving, moving_mask, lot, dt, static, feet, n_active, margin, trig=None):
+    """``bool[]`` (JAX): a pedestrian, moved by :func:`move_obstacles` beside the car's planned
+    footprints ``f32[n, 5]`` (one per ``dt`` step, the pose after that step), comes within
+    ``margin`` m of the footprint at one of the steps ``1..n_active``.
+
+    ``moving`` ``f32[M, 7]`` and ``moving_mask`` ``bool[M]`` are the pedestrians now; ``lot``,
+    ``static`` and ``trig`` as in :func:`move_obstacles`. A loop over the steps that stops at the
+    first meeting (pedestrians do not interact, so later steps cannot change the answer)."""
+    moving_trig = None if trig is None else trig[1]
+
+    def go_on(carry):
+        i, _, hit = carry
+        return (i < n_active) & ~hit
+
+    def step(carry):
+        i, m, _ = carry
+        foot = feet[i]
+        m = move_obstacles(m, lot, dt, static, foot, trig=trig)
+        grown = m[:, :5].at[:, 3:5].add(2.0 * margin)
+        hit = jnp.any(geometry.boxes_overlap(foot, grown, trig_b=moving_trig) & moving_mask)
+        return i + 1, m, hit
+
+    start = (jnp.zeros((), jnp.int32), moving, jnp.zeros((), bool))
+    return jax.lax.while_loop(go_on, step, start)[2]
+
+
+@struct.dataclass
+class Pedestrians:
+    """What a planner knows of a lot's pedestrians to predict them: ``moving`` ``f32[M, 7]`` and
+    ``mask`` ``bool[M]`` now, the ``lot`` ``f32[2]``, the ``static`` obstacles they do not walk
+    through (``Case.static_obstacles()``), optionally ``trig``, the ``(static, moving)`` box
+    headings' cos and sin (see :func:`move_obstacles`), and ``brake_steps``, the ``dt`` steps
+    (static) a full brake from top speed takes (``EnvParams.brake_steps``), for a planner that
+    predicts up to a stop."""
+
+    moving: jnp.ndarray
+    mask: jnp.ndarray
+    lot: jnp.ndarray
+    static: tuple
+    trig: tuple | None = None
+    brake_steps: int = struct.field(pytree_node=False, default=1)
+
+    def meet(self, feet, n_active, dt, margin):
+        """:func:`first_meeting` of these pedestrians and the footprints ``f32[n, 5]``."""
+        return first_meeting(self.moving, self.mask, self.lot, dt, self.static, feet, n_active, margin, self.trig)

@@ -49,6 +49,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxpark.geometry import StaticMap
+from jaxpark.pedestrians import Pedestrians
 from jaxpark.sensors import ray_angles
 from jaxpark.vehicle import Car, sanitize_action
 
@@ -148,11 +149,37 @@ def _returns(car: Car, ranges, lidar_range, margin, gap):
     return px, py, seen, now, reach
 
 
+def _timed_travel(v, throttle, max_speed, max_accel, dt, repeat: int, n_brake: int):
+    """``(s, n)``: the signed distance (m) covered after each ``dt`` of the ``repeat`` held steps
+    and of the full brake that follows, ``f32[repeat + n_brake]`` (``n_brake`` (static): enough
+    steps to brake from ``max_speed``), and ``n``, the steps until the car stands."""
+    held, v_end = predicted_travel(v, throttle, max_speed, max_accel, dt, repeat)
+    k = jnp.arange(1, n_brake + 1, dtype=jnp.float32)
+    speed = jnp.maximum(jnp.abs(v_end) - max_accel * dt * k, 0.0)
+    braking = held[repeat - 1] + jnp.sign(v_end) * jnp.cumsum(speed) * dt
+    n = repeat + jnp.sum(speed > 1e-4) + 1                     # float32: 1.4 - 7 * 0.2 > 0
+    return jnp.concatenate([held[:repeat], braking]), jnp.minimum(n, repeat + n_brake)
+
+
+def _pedestrians_meet(car: Car, view: _MapView, pedestrians: Pedestrians, v, steer, throttle, max_speed, max_accel,
+                      dt, repeat: int, margin):
+    """Whether a predicted pedestrian comes within ``margin`` of the footprint at one of the
+    ``dt`` steps of ``(steer, throttle)`` held, then a brake (module docstring, point 6)."""
+    s, n = _timed_travel(v, throttle, max_speed, max_accel, dt, repeat, pedestrians.brake_steps)
+    x, y, yaw = _arc_poses(jnp.tan(steer * car.max_steer) / car.wheelbase, s)
+    c, si = jnp.cos(view.pose[2]), jnp.sin(view.pose[2])
+    feet = car.footprint(view.pose[0] + c * x - si * y, view.pose[1] + si * x + c * y, view.pose[2] + yaw)
+    # A real branch when one lot is driven: a lot without pedestrians skips the prediction.
+    return jax.lax.cond(jnp.any(pedestrians.mask), lambda: pedestrians.meet(feet, n, dt, margin),
+                        lambda: jnp.zeros((), bool))
+
+
 def _sweep_meets(car: Car, returns, v, steer, throttle, max_speed, max_accel, dt, repeat: int,
-                 view: _MapView | None = None):
+                 view: _MapView | None = None, pedestrians: Pedestrians | None = None, margin=0.0):
     """Whether the footprint's sweep under ``(steer, throttle)`` held, then a brake, brings one of
     ``returns`` (:func:`_returns`) within its reach and nearer than it is now, or (with a map
-    ``view``) meets the static map (:func:`_map_meets`)."""
+    ``view``) meets the static map (:func:`_map_meets`) or (with ``pedestrians`` too) a predicted
+    pedestrian within ``margin`` (:func:`_pedestrians_meet`)."""
     px, py, seen, now, reach = returns
     offset = car.length * 0.5 - car.rear_overhang
     distances, _ = predicted_travel(v, throttle, max_speed, max_accel, dt, repeat)
@@ -171,6 +198,9 @@ def _sweep_meets(car: Car, returns, v, steer, throttle, max_speed, max_accel, dt
     meets = jnp.any(seen & (closest < reach) & (closest < now - 1e-3))
     if view is not None:
         meets = meets | _map_meets(car, view, x, y, yaw)
+        if pedestrians is not None:
+            meets = meets | _pedestrians_meet(car, view, pedestrians, v, steer, throttle, max_speed, max_accel, dt,
+                                              repeat, jnp.maximum(margin, CONTACT_SLACK))
     return meets
 
 
@@ -186,12 +216,13 @@ def sweep_hits(car: Car, v, ranges, steer, throttle, *, lidar_range, max_speed, 
 
 def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_accel, dt, margin,
                   gap=0.0, repeat: int = 1, steer=None, substitute: str = "brake", pose=None,
-                  static_map: StaticMap | None = None):
+                  static_map: StaticMap | None = None, pedestrians: Pedestrians | None = None):
     """``(action, triggered)``: ``action`` (``f32[2]``), or a brake when :func:`sweep_hits` says
     holding it for ``repeat`` steps and then braking would run into a LiDAR return (with
     ``substitute="nearest"``: the safe action nearest to it, see the module docstring). With a
     ``static_map`` and the car's rear-axle ``pose`` ``f32[3]`` in it, a sweep that meets the map
-    (module docstring, point 5) triggers it too.
+    (module docstring, point 5) triggers it too, and with ``pedestrians`` as well a predicted
+    pedestrian in the way (point 6).
 
     The brake keeps the commanded steering when braking along *its* arc is clear; otherwise it
     keeps ``steer``, the car's current steering (normalised; ``None``: the commanded one). That
@@ -207,8 +238,11 @@ def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_ac
     returns = _returns(car, ranges, lidar_range, margin, gap)
     if static_map is not None and pose is None:
         raise ValueError("shield_action: a static_map needs the car's pose")
+    if pedestrians is not None and static_map is None:
+        raise ValueError("shield_action: pedestrians come with the static_map (they walk around it)")
     view = None if static_map is None else _map_view(car, static_map, jnp.asarray(pose, jnp.float32), margin)
-    sweep = lambda s, t: _sweep_meets(car, returns, v, s, t, max_speed, max_accel, dt, repeat, view)
+    sweep = lambda s, t: _sweep_meets(car, returns, v, s, t, max_speed, max_accel, dt, repeat, view, pedestrians,
+                                      margin)
     meets = lambda throttle: sweep(clean[0], throttle)
     triggered = meets(clean[1])
 

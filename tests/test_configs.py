@@ -26,8 +26,8 @@ FINISH_AND_SHIELD = {"env.finish": "reeds_shepp", "env.lidar_rays": 128, "env.li
                      "env.shield_rays": 128, "env.shield_margin": 0.06, "env.shield_substitute": "nearest",
                      "env.reward.shield": 0.1}
 GRID = {"env.grid_size": 8, "env.grid_cell": 1.5}
-#: And deployed with the shield's map check (trained without it; results §12).
-MAP = {"deploy_env": ["shield_map=true"]}
+#: And deployed with the shield's map check and the finish's detour (trained without them; results §12, §13).
+MAP = {"deploy_env": ["shield_map=true", "finish_detour=1.0"]}
 RETRAINED = {"sac_perpendicular": {"total_steps": 3080192, **FINISH_AND_SHIELD, **GRID, **MAP},
              "sac_parallel": {"total_steps": 3162112, **FINISH_AND_SHIELD, **GRID, **MAP},
              "sac_mixed": {"total_steps": 2758080, "env.finish": "reeds_shepp", **GRID, **MAP}}
@@ -78,9 +78,9 @@ def test_config_equals_its_recipe_before_the_groups(name):
     # policy is deployed in (as trained, unless retrained or redeployed), and the devices the run
     # is split over (all: the same run on any number).
     assert set(new) - set(moved) == {"demos.max_expansions", "env.finish_reach", "env.finish_margin",
-                                     "env.finish_candidates", "devices"} | (
+                                     "env.finish_candidates", "env.finish_detour", "devices"} | (
                                          {"env.finish", "env.shield_map", "deploy_env"} - set(retrained))
-    assert new["devices"] == 0
+    assert new["devices"] == 0 and new["env.finish_detour"] == 0.0
     assert new["env.finish"] == retrained.get("env.finish", "none")
     assert new["env.shield_map"] == retrained.get("env.shield_map", False)
     assert new["deploy_env"] == retrained.get("deploy_env", [])

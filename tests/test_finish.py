@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import jaxpark
-from jaxpark import decisions, finish, geometry
+from jaxpark import decisions, finish, geometry, pedestrians
 
 import casekit
 
@@ -93,7 +93,8 @@ def test_a_pedestrian_in_the_way_stops_the_shot_and_one_that_yields_does_not(tmp
 
 def test_bad_finish_options_are_refused():
     for kw, word in ((dict(finish="rs"), "finish must be one of"), (dict(finish_reach=0.0), "finish_reach"),
-                     (dict(finish_margin=-0.1), "finish_margin"), (dict(finish_candidates=0), "finish_candidates")):
+                     (dict(finish_margin=-0.1), "finish_margin"), (dict(finish_candidates=0), "finish_candidates"),
+                     (dict(finish_detour=-1.0), "finish_detour"), (dict(finish_detour=8.0), "finish_detour")):
         with pytest.raises(ValueError, match=word):
             jaxpark.make("perpendicular", **kw)
 
@@ -177,7 +178,7 @@ def _near_spot_states(env, n, seed=0):
 
 
 def test_the_moving_check_stops_early_and_agrees_with_a_sweep_of_every_step():
-    """``_moving_clear`` loops over the path's own steps and stops at the first meeting; a
+    """``Pedestrians.meet`` loops over the path's own steps and stops at the first meeting; a
     reference sweeps all ``finish_steps`` with ``lax.scan`` and the plain pedestrian model (no
     cached trig) and counts meetings on the active steps only. They agree on every lot, clear
     or not (in every other lot a pedestrian is put halfway along the path)."""
@@ -218,8 +219,9 @@ def test_the_moving_check_stops_early_and_agrees_with_a_sweep_of_every_step():
         s = s.replace(moving=jnp.where(block, placed, s.moving),
                       case=s.case.replace(moving_mask=s.case.moving_mask.at[0].set(block | s.case.moving_mask[0])))
         n = s.case.obstacles.shape[0]
-        fast = finish._moving_clear(s.case, s.moving, feet, plan.n_active, p.dt,
-                                    (s.box_trig[:, :n], s.box_trig[:, n:]))
+        walkers = pedestrians.Pedestrians(s.moving, s.case.moving_mask, s.case.lot, s.case.static_obstacles(),
+                                          (s.box_trig[:, :n], s.box_trig[:, n:]))
+        fast = ~walkers.meet(feet, plan.n_active, p.dt, finish.PEDESTRIAN_MARGIN)
         prefix = jnp.all(plan.active == (jnp.arange(plan.active.shape[0]) < plan.n_active))
         return fast, reference(s, feet, plan.active), prefix
 
@@ -316,3 +318,73 @@ def test_a_car_just_short_of_a_tight_bay_drives_straight_to_the_nearest_parked_p
     case = casekit.load_one(tmp_path, casekit.case_dict(start=far, obstacles=[left, right], moving=[
         {"x": 1.0, "y": 12.0, "yaw": 0.0, "length": 0.5, "width": 0.5, "vx": 0.0, "vy": 0.0}]), name="far.json")
     assert int(_plan(env.params, env.reset_to(case, jax.random.key(0))).candidate) < int(env.config.finish_candidates)
+
+
+def test_detour_paths_drive_the_detour_first_and_end_at_the_goal():
+    """Against the NumPy Reeds-Shepp code (tested against OMPL): each valid detour candidate is
+    one of the six detours (1 m forward or back, left, straight or right) then a Reeds-Shepp
+    path from its end whose length is one of the shortest from there; its segments chained end
+    exactly at the goal; the candidates come shortest first."""
+    from jaxpark import reeds_shepp
+
+    rng = np.random.default_rng(4)
+    radius = 4.0
+    for _ in range(20):
+        start = rng.uniform([-6, -6, -np.pi], [6, 6, np.pi])
+        goal = np.array([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
+        c = finish.detour_paths(jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32), radius, 1.0)
+        assert c.types.shape == (6 * finish.DETOUR_CANDIDATES, 5) and bool(c.valid.any())
+        length = np.asarray(c.length)
+        assert np.all(np.diff(length[np.isfinite(length)]) >= 0.0)
+        firsts = set()
+        for q in np.flatnonzero(np.asarray(c.valid)):
+            types, lengths = np.asarray(c.types[q]), np.asarray(c.lengths[q], np.float64)
+            assert abs(abs(lengths[0]) - 1.0) < 1e-6
+            firsts.add((int(types[0]), float(np.sign(lengths[0]))))
+            path = reeds_shepp.ReedsSheppPath.from_segments(["LSR"[1 - t] for t in types], lengths)
+            end = reeds_shepp.path_end(start, path, radius)
+            np.testing.assert_allclose(end[:2], goal[:2], atol=2e-3)
+            assert abs(float(geometry.wrap_angle(end[2] - goal[2]))) < 1e-3
+            assert float(c.length[q]) == pytest.approx(np.abs(lengths).sum(), abs=1e-3)
+            detour = reeds_shepp.ReedsSheppPath.from_segments(["LSR"[1 - int(types[0])]], lengths[:1])
+            after = reeds_shepp.path_end(start, detour, radius)
+            shortest = reeds_shepp.shortest_path(after, goal, radius).length
+            assert float(c.length[q]) >= 1.0 + shortest - 1e-3
+        assert len(firsts) >= 2
+
+
+def test_a_blocked_car_takes_a_detour_only_when_no_direct_path_is_clear():
+    """Cars 1-6 m from their parked pose in mixed lots: with ``finish_detour`` the plan is the
+    one without it wherever a direct path is clear; where none is, it is a detour (a candidate
+    after the direct ones) in some lots, and every detour taken is clear of the lot's map (an
+    independent NumPy check of its samples)."""
+    from jaxpark import reeds_shepp
+    import reference as ref
+
+    env = jaxpark.make("mixed", lidar_noise=0.0, n_rays=8, grid_size=1, finish="reeds_shepp")
+    plain, detoured = env.params, env.params.replace(finish_detour=1.0)
+    n_direct = plain.finish_candidates + finish.NEAREST_CANDIDATES
+    taken = 0
+    for s in _near_spot_states(env, 60, seed=9):
+        a, b = _plan(plain, s), _plan(detoured, s)
+        if bool(a.found):
+            assert int(b.candidate) == int(a.candidate)
+            np.testing.assert_allclose(b.actions, a.actions, atol=1e-6)
+            continue
+        if not bool(b.found) or int(b.candidate) < n_direct:
+            continue
+        taken += 1
+        car, pose = s.case.car, jnp.stack([s.vehicle.x, s.vehicle.y, s.vehicle.yaw])
+        radius = car.min_turn_radius * finish.RADIUS_SCALE
+        c = finish.detour_paths(pose, finish.parked_pose(car, s.case.spot), radius, 1.0)
+        q = int(b.candidate) - n_direct
+        assert float(c.length[q]) == pytest.approx(float(b.length), abs=1e-4)
+        types, lengths = np.asarray(c.types[q]), np.asarray(c.lengths[q], np.float64)
+        path = reeds_shepp.ReedsSheppPath.from_segments(["LSR"[1 - t] for t in types], lengths)
+        rc, boxes = ref.ref_car(car), np.asarray(s.case.obstacles)[np.asarray(s.case.obstacle_mask)]
+        xs, ys, yaws, _, _ = reeds_shepp.sample_path(np.asarray(pose, np.float64), path, float(radius), 0.05)
+        for x, y, yaw in zip(xs, ys, yaws):
+            foot = rc.footprint(x, y, yaw)
+            assert not any(ref.boxes_overlap(foot, box) for box in boxes)
+            assert not ref.box_outside_lot(foot, 20.0, 20.0)
+    assert taken >= 1

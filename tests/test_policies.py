@@ -21,7 +21,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RECORDED = {
     "sac_perpendicular": ("perpendicular", 20),
     "sac_parallel": ("parallel", 20),
-    "sac_mixed": ("mixed", 16),
+    "sac_mixed": ("mixed", 17),
     "dqn_perpendicular": ("perpendicular", 18),
     "dqn_parallel": ("parallel", 14),
     "dqn_mixed": ("mixed", 10),
@@ -50,9 +50,11 @@ def test_shipped_policy_parks_the_case_files_as_recorded(name):
 
 
 @pytest.mark.parametrize("name", ["sac_perpendicular", "sac_parallel", "sac_mixed"])
-def test_shipped_sac_policies_deploy_with_the_map_shield(name):
-    """Trained without it, deployed with it (their configs' ``deploy_env``, docs/results.md §12):
-    the numbers above and in the README are of the shield that also reads the lot's map."""
+def test_shipped_sac_policies_deploy_with_the_map_shield_and_the_detour(name):
+    """Trained without them, deployed with them (their configs' ``deploy_env``, docs/results.md
+    §12-13): the numbers above and in the README are of the shield that also reads the lot's map
+    and of the finish that may detour."""
     policy = load_policy(os.path.join(ROOT, "policies", name))
-    assert policy.deploy_env == policy.train_config.deploy_env == ("shield_map=true",)
+    assert policy.deploy_env == policy.train_config.deploy_env == ("shield_map=true", "finish_detour=1.0")
     assert policy.env_config.shield_map and not policy.train_config.env.shield_map
+    assert policy.env_config.finish_detour == 1.0 and policy.train_config.env.finish_detour == 0.0

@@ -11,6 +11,7 @@ import casekit
 import jaxpark
 from jaxpark import shield
 from jaxpark.decisions import make_rollout
+from jaxpark.pedestrians import Pedestrians
 from jaxpark.vehicle import VehicleState, bicycle_step, car_preset
 
 CAR = car_preset("default")
@@ -374,3 +375,100 @@ def test_env_shield_map_is_wired_and_validated(tmp_path):
     assert not casekit.collides_at_full_throttle(jaxpark.make("perpendicular", shield_map=True, **kw), case)
     with pytest.raises(ValueError, match="shield_map needs shield: true"):
         jaxpark.make("perpendicular", shield_map=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# The map's pedestrians: the lot's moving obstacles, predicted as the finish predicts them.
+
+def _walkers(rows, static_map=None):
+    """Pedestrians ``(x, y, vx, vy)`` of 0.5 m x 0.5 m, all active, in ``static_map`` (default: an
+    empty 20 m x 20 m lot), for the shield's prediction."""
+    static_map = _map() if static_map is None else static_map
+    moving = jnp.asarray([[x, y, 0.0, 0.5, 0.5, vx, vy] for x, y, vx, vy in rows], jnp.float32).reshape(-1, 7)
+    static = (static_map.boxes, static_map.box_mask, static_map.polygons, static_map.polygon_mask)
+    return Pedestrians(moving, jnp.ones((moving.shape[0],), bool), static_map.lot, static, brake_steps=14)
+
+
+def test_timed_travel_is_every_step_of_the_held_action_then_of_the_brake():
+    s, n = shield._timed_travel(jnp.float32(1.0), 1.0, 2.5, 2.0, 0.1, repeat=2, n_brake=14)
+    # 1.2 and 1.4 m/s held, then 1.2, 1.0, ..., 0.2 m/s braking, 0 after: 2 + 7 steps until it stands
+    speeds = np.concatenate([[1.2, 1.4], np.arange(1.2, 0.0, -0.2), np.zeros(8)])
+    np.testing.assert_allclose(s, np.cumsum(speeds) * 0.1, atol=1e-5)
+    assert int(n) == 2 + 7 and s.shape == (16,)
+    s, n = shield._timed_travel(jnp.float32(-0.3), 0.0, 2.5, 2.0, 0.1, repeat=3, n_brake=14)
+    np.testing.assert_allclose(s[:4], [-0.03, -0.06, -0.09, -0.1], atol=1e-6)
+    assert int(n) == 3 + 2
+
+
+def test_the_map_brakes_for_a_pedestrian_walking_into_the_cars_way():
+    """At 2 m/s with the LiDAR blind, a pedestrian 0.5 m to the right of the car's way and 2 m
+    ahead of the bumper walks into it at 1 m/s: the prediction brakes; walking away, or
+    standing, or behind a car driving forward, it lets the car go. A static map alone does not
+    see pedestrians, and pedestrians come only with it."""
+    front = 4.0 + float(CAR.length) - float(CAR.rear_overhang)
+    side = 8.0 - 0.5 * float(CAR.width) - 0.5 - 0.25
+    go = [0.0, 1.0]
+    out, hit = _map_action(_map(), 2.0, go, repeat=3, pedestrians=_walkers([(front + 2.0, side, 0.0, 1.0)]))
+    assert bool(hit) and float(out[1]) < 0.0
+    assert not bool(_map_action(_map(), 2.0, go, repeat=3)[1])
+    for rows in ([(front + 2.0, side, 0.0, -1.0)], [(front + 2.0, side, 0.0, 0.0)], [(2.0, 8.0, 0.0, 0.0)]):
+        assert not bool(_map_action(_map(), 2.0, go, repeat=3, pedestrians=_walkers(rows))[1]), rows
+    # reversing towards the same crossing, mirrored behind the car
+    back = 4.0 - float(CAR.rear_overhang)
+    _, hit = _map_action(_map(), -2.0, [0.0, -1.0], repeat=3, pedestrians=_walkers([(back - 2.0, side, 0.0, 1.0)]))
+    assert bool(hit)
+    with pytest.raises(ValueError, match="pedestrians come with the static_map"):
+        shield.shield_action(CAR, jnp.float32(0.0), BLIND, jnp.zeros(2), margin=0.06, pose=jnp.zeros(3),
+                             pedestrians=_walkers([(2.0, 8.0, 0.0, 0.0)]), **LIMITS)
+
+
+def test_whatever_the_map_lets_through_meets_no_pedestrian():
+    """Soundness against the independent NumPy models (tests/reference.py): random pedestrians
+    around the car, walking at up to 1.2 m/s, random speeds and actions; every action the map
+    check clears, held for the decision's 3 steps and braked to a stop, with the pedestrians
+    moving (and yielding) as the reference moves them, keeps the footprint off every one."""
+    import reference as ref
+
+    rng = np.random.default_rng(11)
+    rc = ref.ref_car(CAR)
+    decide = jax.jit(lambda walkers, v, a: _map_action(_map(), v, a, repeat=3, pedestrians=walkers)[1])
+    cleared = blocked = 0
+    for trial in range(300):
+        speed, heading = rng.uniform(0.4, 1.2, 3), rng.uniform(-np.pi, np.pi, 3)
+        rows = np.stack([rng.uniform(-3.0, 10.0, 3) + 4.0, rng.uniform(-4.0, 4.0, 3) + 8.0,
+                         speed * np.cos(heading), speed * np.sin(heading)], -1)
+        start = rc.footprint(4.0, 8.0, 0.0)
+        rows = rows[[not ref.boxes_overlap(start + np.array([0, 0, 0, 0.6, 0.6]), [r[0], r[1], 0.0, 0.5, 0.5])
+                     for r in rows]]
+        v = float(rng.uniform(-2.5, 2.5))
+        action = rng.uniform(-1.0, 1.0, 2)
+        if bool(decide(_walkers(rows), v, action)):
+            blocked += 1
+            continue
+        cleared += 1
+        moving = np.array([[r[0], r[1], 0.0, 0.5, 0.5, r[2], r[3]] for r in rows]).reshape(-1, 7)
+        x, y, yaw = 4.0, 8.0, 0.0
+        for k in range(40):           # 3 held steps, then the brake until the car stands
+            a = action if k < 3 else np.array([action[0], float(shield.brake_throttle(jnp.float32(v), 2.0, 0.1))])
+            x, y, yaw, v, _ = ref.bicycle_step(rc, x, y, yaw, v, a)
+            foot = rc.footprint(x, y, yaw)
+            moving = ref.move_obstacles(moving, (20.0, 20.0), 0.1, None, foot)
+            assert not any(ref.boxes_overlap(foot, m[:5]) for m in moving), (trial, k)
+            if k >= 3 and abs(v) < 1e-6:
+                break
+    assert cleared > 100 and blocked > 10       # neither vacuous nor blocking everything
+
+
+def test_env_shield_map_stops_for_a_pedestrian_that_a_dense_lidar_shield_runs_into(tmp_path):
+    """A pedestrian 1 m to the right of the car's way, 2 m ahead of the bumper, walks across it at
+    1 m/s while the car drives ahead at full throttle: a LiDAR shield over 64 rays sees it where
+    it is and brakes too late; with the map's prediction the car stops (and the pedestrian,
+    heading for the standing car, waits)."""
+    v, start = casekit.BASE_CASE["vehicle"], casekit.BASE_CASE["start"]
+    front = start["x"] + v["length"] - v["rear_overhang"]
+    walker = {"x": front + 2.0, "y": start["y"] - 0.5 * v["width"] - 1.0 - 0.25, "yaw": 0.0, "length": 0.5,
+              "width": 0.5, "vx": 0.0, "vy": 1.0}
+    case = casekit.load_one(tmp_path, casekit.case_dict(name="crossing", obstacles=[], moving=[walker]))
+    kw = dict(lidar_noise=0.0, n_rays=8, grid_size=1, shield=True)
+    assert casekit.collides_at_full_throttle(jaxpark.make("mixed", shield_rays=64, **kw), case)
+    assert not casekit.collides_at_full_throttle(jaxpark.make("mixed", shield_map=True, **kw), case)
