@@ -189,12 +189,9 @@ def _search(params, state, repeat: int) -> FinishPlan:
             return detours, statically_clear(detours)
 
         def direct_only(_):
-            n = 6 * DETOUR_CANDIDATES
-            unused = reeds_shepp.Candidates(types=jnp.zeros((n, reeds_shepp.MAX_SEGMENTS), jnp.int32),
-                                            lengths=jnp.zeros((n, reeds_shepp.MAX_SEGMENTS), cand.lengths.dtype),
-                                            length=jnp.full((n,), jnp.inf, cand.length.dtype),
-                                            valid=jnp.zeros((n,), bool))
-            return unused, jnp.zeros((n,), bool)
+            shapes = jax.eval_shape(with_detours, None)
+            unused, clear_none = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
+            return unused._replace(length=jnp.full_like(unused.length, jnp.inf)), clear_none
 
         # A real branch when one lot is driven: the detours are built only when no path is clear.
         detours, detour_clear = jax.lax.cond(jnp.any(clear), direct_only, with_detours, None)

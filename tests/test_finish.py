@@ -329,10 +329,11 @@ def test_detour_paths_drive_the_detour_first_and_end_at_the_goal():
 
     rng = np.random.default_rng(4)
     radius = 4.0
+    detours = jax.jit(lambda a, b: finish.detour_paths(a, b, radius, 1.0))
     for _ in range(20):
         start = rng.uniform([-6, -6, -np.pi], [6, 6, np.pi])
         goal = np.array([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
-        c = finish.detour_paths(jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32), radius, 1.0)
+        c = detours(jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32))
         assert c.types.shape == (6 * finish.DETOUR_CANDIDATES, 5) and bool(c.valid.any())
         length = np.asarray(c.length)
         assert np.all(np.diff(length[np.isfinite(length)]) >= 0.0)
