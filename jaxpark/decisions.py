@@ -57,14 +57,13 @@ def shielded_action(params: EnvParams, state: State, action, repeat: int = 1):
         static_map = case.static_map(state.box_trig)
         if state.moving.shape[0]:  # and its pedestrians, predicted as the finish predicts them
             trig = geometry.split_trig(state.box_trig, case.obstacles.shape[0])
-            pedestrians = Pedestrians(state.moving, case.moving_mask, case.lot, case.static_obstacles(), trig,
-                                      params.brake_steps)
+            pedestrians = Pedestrians(state.moving, case.moving_mask, case.lot, case.static_obstacles(), trig)
     return shield_action(car, vehicle.v, ranges, action,
                          lidar_range=params.lidar_range, max_speed=params.max_speed, max_accel=params.max_accel,
                          dt=params.dt, margin=params.shield_margin, gap=params.shield_gap, repeat=repeat,
                          steer=vehicle.steer / car.max_steer, substitute=params.shield_substitute,
                          pose=jnp.stack([vehicle.x, vehicle.y, vehicle.yaw]), static_map=static_map,
-                         pedestrians=pedestrians)
+                         pedestrians=pedestrians, brake_steps=params.brake_steps)
 
 
 def _pose(state: State):

@@ -82,7 +82,7 @@ from jaxpark.pedestrians import move_obstacles
 from jaxpark.cases import Case, pad_case
 from jaxpark.finish import FINISHES, control_steps
 from jaxpark.reeds_shepp import shortest_length_jax
-from jaxpark.shield import SUBSTITUTES as SHIELD_SUBSTITUTES
+from jaxpark.shield import SUBSTITUTES as SHIELD_SUBSTITUTES, brake_steps_for
 from jaxpark.vehicle import Car, VehicleState, bicycle_step, car_preset, sanitize_action
 
 OBS_HEAD = 9
@@ -291,7 +291,7 @@ def make_params(config: EnvConfig) -> EnvParams:
         finish=config.finish != "none", finish_reach=float(config.finish_reach),
         finish_candidates=config.finish_candidates, finish_detour=float(config.finish_detour),
         finish_steps=control_steps(config.finish_reach, config.max_accel, config.dt),
-        brake_steps=int(math.ceil(config.max_speed / (config.max_accel * config.dt))) + 1)
+        brake_steps=brake_steps_for(config.max_speed, config.max_accel, config.dt))
     if config.lot_bank < 0:
         raise ValueError(f"env config lot_bank must be >= 0, got {config.lot_bank}")
     if config.lot_bank:

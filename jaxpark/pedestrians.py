@@ -115,17 +115,14 @@ def first_meeting(moving, moving_mask, lot, dt, static, feet, n_active, margin, 
 class Pedestrians:
     """What a planner knows of a lot's pedestrians to predict them: ``moving`` ``f32[M, 7]`` and
     ``mask`` ``bool[M]`` now, the ``lot`` ``f32[2]``, the ``static`` obstacles they do not walk
-    through (``Case.static_obstacles()``), optionally ``trig``, the ``(static, moving)`` box
-    headings' cos and sin (see :func:`move_obstacles`), and ``brake_steps``, the ``dt`` steps
-    (static) a full brake from top speed takes (``EnvParams.brake_steps``), for a planner that
-    predicts up to a stop."""
+    through (``Case.static_obstacles()``) and optionally ``trig``, the ``(static, moving)`` box
+    headings' cos and sin (see :func:`move_obstacles`)."""
 
     moving: jnp.ndarray
     mask: jnp.ndarray
     lot: jnp.ndarray
     static: tuple
     trig: tuple | None = None
-    brake_steps: int = struct.field(pytree_node=False, default=1)
 
     def meet(self, feet, n_active, dt, margin):
         """:func:`first_meeting` of these pedestrians and the footprints ``f32[n, 5]``."""

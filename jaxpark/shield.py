@@ -149,6 +149,12 @@ def _returns(car: Car, ranges, lidar_range, margin, gap):
     return px, py, seen, now, reach
 
 
+def brake_steps_for(max_speed: float, max_accel: float, dt: float) -> int:
+    """The ``dt`` steps a full brake from ``max_speed`` (m/s) at ``max_accel`` (m/s^2) takes, and
+    one more: the static length of the shield's pedestrian prediction (``EnvParams.brake_steps``)."""
+    return int(math.ceil(float(max_speed) / (float(max_accel) * float(dt)))) + 1
+
+
 def _timed_travel(v, throttle, max_speed, max_accel, dt, repeat: int, n_brake: int):
     """``(s, n)``: the signed distance (m) covered after each ``dt`` of the ``repeat`` held steps
     and of the full brake that follows, ``f32[repeat + n_brake]`` (``n_brake`` (static): enough
@@ -162,10 +168,10 @@ def _timed_travel(v, throttle, max_speed, max_accel, dt, repeat: int, n_brake: i
 
 
 def _pedestrians_meet(car: Car, view: _MapView, pedestrians: Pedestrians, v, steer, throttle, max_speed, max_accel,
-                      dt, repeat: int, margin):
+                      dt, repeat: int, brake_steps: int, margin):
     """Whether a predicted pedestrian comes within ``margin`` of the footprint at one of the
     ``dt`` steps of ``(steer, throttle)`` held, then a brake (module docstring, point 6)."""
-    s, n = _timed_travel(v, throttle, max_speed, max_accel, dt, repeat, pedestrians.brake_steps)
+    s, n = _timed_travel(v, throttle, max_speed, max_accel, dt, repeat, brake_steps)
     x, y, yaw = _arc_poses(jnp.tan(steer * car.max_steer) / car.wheelbase, s)
     c, si = jnp.cos(view.pose[2]), jnp.sin(view.pose[2])
     feet = car.footprint(view.pose[0] + c * x - si * y, view.pose[1] + si * x + c * y, view.pose[2] + yaw)
@@ -175,7 +181,8 @@ def _pedestrians_meet(car: Car, view: _MapView, pedestrians: Pedestrians, v, ste
 
 
 def _sweep_meets(car: Car, returns, v, steer, throttle, max_speed, max_accel, dt, repeat: int,
-                 view: _MapView | None = None, pedestrians: Pedestrians | None = None, margin=0.0):
+                 view: _MapView | None = None, pedestrians: Pedestrians | None = None, margin=0.0,
+                 brake_steps: int = 1):
     """Whether the footprint's sweep under ``(steer, throttle)`` held, then a brake, brings one of
     ``returns`` (:func:`_returns`) within its reach and nearer than it is now, or (with a map
     ``view``) meets the static map (:func:`_map_meets`) or (with ``pedestrians`` too) a predicted
@@ -200,7 +207,7 @@ def _sweep_meets(car: Car, returns, v, steer, throttle, max_speed, max_accel, dt
         meets = meets | _map_meets(car, view, x, y, yaw)
         if pedestrians is not None:
             meets = meets | _pedestrians_meet(car, view, pedestrians, v, steer, throttle, max_speed, max_accel, dt,
-                                              repeat, jnp.maximum(margin, CONTACT_SLACK))
+                                              repeat, brake_steps, jnp.maximum(margin, CONTACT_SLACK))
     return meets
 
 
@@ -216,13 +223,16 @@ def sweep_hits(car: Car, v, ranges, steer, throttle, *, lidar_range, max_speed, 
 
 def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_accel, dt, margin,
                   gap=0.0, repeat: int = 1, steer=None, substitute: str = "brake", pose=None,
-                  static_map: StaticMap | None = None, pedestrians: Pedestrians | None = None):
+                  static_map: StaticMap | None = None, pedestrians: Pedestrians | None = None,
+                  brake_steps: int | None = None):
     """``(action, triggered)``: ``action`` (``f32[2]``), or a brake when :func:`sweep_hits` says
     holding it for ``repeat`` steps and then braking would run into a LiDAR return (with
     ``substitute="nearest"``: the safe action nearest to it, see the module docstring). With a
     ``static_map`` and the car's rear-axle ``pose`` ``f32[3]`` in it, a sweep that meets the map
     (module docstring, point 5) triggers it too, and with ``pedestrians`` as well a predicted
-    pedestrian in the way (point 6).
+    pedestrian in the way (point 6), predicted for ``brake_steps`` (static; ``EnvParams.
+    brake_steps``; ``None``: computed from ``max_speed``, ``max_accel`` and ``dt``, which must
+    then be concrete) steps of the brake.
 
     The brake keeps the commanded steering when braking along *its* arc is clear; otherwise it
     keeps ``steer``, the car's current steering (normalised; ``None``: the commanded one). That
@@ -240,9 +250,11 @@ def shield_action(car: Car, v, ranges, action, *, lidar_range, max_speed, max_ac
         raise ValueError("shield_action: a static_map needs the car's pose")
     if pedestrians is not None and static_map is None:
         raise ValueError("shield_action: pedestrians come with the static_map (they walk around it)")
+    if pedestrians is not None and brake_steps is None:
+        brake_steps = brake_steps_for(max_speed, max_accel, dt)
     view = None if static_map is None else _map_view(car, static_map, jnp.asarray(pose, jnp.float32), margin)
     sweep = lambda s, t: _sweep_meets(car, returns, v, s, t, max_speed, max_accel, dt, repeat, view, pedestrians,
-                                      margin)
+                                      margin, brake_steps)
     meets = lambda throttle: sweep(clean[0], throttle)
     triggered = meets(clean[1])
 

@@ -386,10 +386,11 @@ def _walkers(rows, static_map=None):
     static_map = _map() if static_map is None else static_map
     moving = jnp.asarray([[x, y, 0.0, 0.5, 0.5, vx, vy] for x, y, vx, vy in rows], jnp.float32).reshape(-1, 7)
     static = (static_map.boxes, static_map.box_mask, static_map.polygons, static_map.polygon_mask)
-    return Pedestrians(moving, jnp.ones((moving.shape[0],), bool), static_map.lot, static, brake_steps=14)
+    return Pedestrians(moving, jnp.ones((moving.shape[0],), bool), static_map.lot, static)
 
 
 def test_timed_travel_is_every_step_of_the_held_action_then_of_the_brake():
+    assert shield.brake_steps_for(2.5, 2.0, 0.1) == 14 == jaxpark.make("mixed").params.brake_steps
     s, n = shield._timed_travel(jnp.float32(1.0), 1.0, 2.5, 2.0, 0.1, repeat=2, n_brake=14)
     # 1.2 and 1.4 m/s held, then 1.2, 1.0, ..., 0.2 m/s braking, 0 after: 2 + 7 steps until it stands
     speeds = np.concatenate([[1.2, 1.4], np.arange(1.2, 0.0, -0.2), np.zeros(8)])
