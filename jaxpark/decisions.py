@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxpark import geometry, sharding
+from jaxpark import sharding
 from jaxpark.cases import Case, common_capacity, pad_case, stack_cases
 from jaxpark.env import EnvParams, State, advance, observe_state, reset_env, reset_to
 from jaxpark.finish import plan_finish
@@ -53,11 +53,9 @@ def shielded_action(params: EnvParams, state: State, action, repeat: int = 1):
     ranges = state.info["lidar"][::params.scan_rays // params.shield_scan]
     static_map = pedestrians = None
     if params.shield_map:  # the lot's map too: what the finish and Hybrid A* plan on
-        case = state.case
-        static_map = case.static_map(state.box_trig)
+        static_map = state.case.static_map(state.box_trig)
         if state.moving.shape[0]:  # and its pedestrians, predicted as the finish predicts them
-            trig = geometry.split_trig(state.box_trig, case.obstacles.shape[0])
-            pedestrians = Pedestrians(state.moving, case.moving_mask, case.lot, case.static_obstacles(), trig)
+            pedestrians = Pedestrians.of(state)
     return shield_action(car, vehicle.v, ranges, action,
                          lidar_range=params.lidar_range, max_speed=params.max_speed, max_accel=params.max_accel,
                          dt=params.dt, margin=params.shield_margin, gap=params.shield_gap, repeat=repeat,

@@ -148,16 +148,17 @@ def detour_paths(pose, goal, radius, detour: float, k: int = DETOUR_CANDIDATES) 
     (a word of five segments leaves no room for the detour and is not valid)."""
     codes = jnp.asarray([reeds_shepp.SEG_L, reeds_shepp.SEG_S, reeds_shepp.SEG_R] * 2, jnp.int32)
     signed = jnp.asarray([detour] * 3 + [-detour] * 3, jnp.float32)
-    first_types = jnp.zeros((6, reeds_shepp.MAX_SEGMENTS), jnp.int32).at[:, 0].set(codes)
-    first_lengths = jnp.zeros((6, reeds_shepp.MAX_SEGMENTS), jnp.float32).at[:, 0].set(signed)
-    ends = reeds_shepp.path_poses_jax(pose, first_types, first_lengths, radius, jnp.full((6, 1), detour))[0][:, 0]
-    rest = reeds_shepp.candidate_paths_jax(ends, goal, radius, k)                       # [6, k, ...]
-    types = jnp.concatenate([jnp.broadcast_to(codes[:, None, None], (6, k, 1)), rest.types[..., :-1]], -1)
-    lengths = jnp.concatenate([jnp.broadcast_to(signed[:, None, None], (6, k, 1)), rest.lengths[..., :-1]], -1)
+    n = codes.shape[0]
+    first_types = jnp.zeros((n, reeds_shepp.MAX_SEGMENTS), jnp.int32).at[:, 0].set(codes)
+    first_lengths = jnp.zeros((n, reeds_shepp.MAX_SEGMENTS), jnp.float32).at[:, 0].set(signed)
+    ends = reeds_shepp.path_poses_jax(pose, first_types, first_lengths, radius, jnp.full((n, 1), detour))[0][:, 0]
+    rest = reeds_shepp.candidate_paths_jax(ends, goal, radius, k)                       # [n, k, ...]
+    types = jnp.concatenate([jnp.broadcast_to(codes[:, None, None], (n, k, 1)), rest.types[..., :-1]], -1)
+    lengths = jnp.concatenate([jnp.broadcast_to(signed[:, None, None], (n, k, 1)), rest.lengths[..., :-1]], -1)
     valid = rest.valid & (rest.lengths[..., -1] == 0.0)
     length = jnp.where(valid, rest.length + detour, jnp.inf)
     order = jnp.argsort(length.reshape(-1), stable=True)
-    flat = lambda a: a.reshape((6 * k,) + a.shape[2:])[order]
+    flat = lambda a: a.reshape((n * k,) + a.shape[2:])[order]
     return reeds_shepp.Candidates(types=flat(types), lengths=flat(lengths), length=flat(length), valid=flat(valid))
 
 
@@ -173,7 +174,6 @@ def _search(params, state, repeat: int) -> FinishPlan:
     cand = _concat(reeds_shepp.candidate_paths_jax(pose, goal, radius, k), nearest._replace(valid=nearest.valid & in_spot))
 
     n_check = reeds_shepp.n_samples_for(params.finish_reach, CHECK_STEP)
-    trig = geometry.split_trig(state.box_trig, case.obstacles.shape[0])
     static_map = case.static_map(state.box_trig)
 
     def statically_clear(paths):
@@ -208,8 +208,7 @@ def _search(params, state, repeat: int) -> FinishPlan:
         ok = plan.feasible
         if state.moving.shape[0]:  # a pedestrian predicted on the path: no finish this decision
             drive_feet = car.footprint(plan.pose[:, 0], plan.pose[:, 1], plan.pose[:, 2])
-            walkers = Pedestrians(state.moving, case.moving_mask, case.lot, case.static_obstacles(), trig)
-            ok = ok & ~walkers.meet(drive_feet, plan.n_active, params.dt, PEDESTRIAN_MARGIN)
+            ok = ok & ~Pedestrians.of(state).meet(drive_feet, plan.n_active, params.dt, PEDESTRIAN_MARGIN)
         steer = plan.steer[:repeat] / car.max_steer
         throttle = plan.accel[:repeat] / params.max_accel
         return ok, jnp.clip(jnp.stack([steer, throttle], axis=-1), -1.0, 1.0)

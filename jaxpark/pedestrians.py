@@ -124,6 +124,14 @@ class Pedestrians:
     static: tuple
     trig: tuple | None = None
 
+    @classmethod
+    def of(cls, state) -> "Pedestrians":
+        """The pedestrians of an env state (``jaxpark.env.State``: its case, its moving boxes now
+        and its cached box trig)."""
+        case = state.case
+        return cls(state.moving, case.moving_mask, case.lot, case.static_obstacles(),
+                   geometry.split_trig(state.box_trig, case.obstacles.shape[0]))
+
     def meet(self, feet, n_active, dt, margin):
         """:func:`first_meeting` of these pedestrians and the footprints ``f32[n, 5]``."""
         return first_meeting(self.moving, self.mask, self.lot, dt, self.static, feet, n_active, margin, self.trig)

@@ -10,7 +10,8 @@ A policy directory is written by ``python -m jaxpark.train`` (``OUT/policy``, se
 :class:`~jaxpark.agents.config.TrainConfig`), from which the algorithm's registry entry
 (:func:`jaxpark.agents.core.make_algorithm`) rebuilds the network that ``params.msgpack`` fills.
 The policy runs in the env it was trained in, with the config's ``deploy_env`` overrides (the
-shipped SAC policies: ``shield_map=true``, the shield also reads the lot's map);
+shipped SAC policies: ``shield_map=true``, the shield also reads the lot's map and predicts its
+pedestrians, and ``finish_detour=1.0``, a blocked finish may first drive 1 m);
 :meth:`LoadedPolicy.with_env` changes it further.
 """
 
