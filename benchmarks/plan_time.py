@@ -25,6 +25,10 @@ Methods:
   missing is skipped with a warning. ``sac`` is the policy on its own (``finish=none``, even for
   a policy trained with the finish) and ``sac+finish`` (``dqn+finish``, ``ddqn+finish``) the same
   policy with the Reeds-Shepp finish (``finish=reeds_shepp``, :mod:`jaxpark.finish`).
+- ``sac+fallback`` (``dqn+fallback``, ``ddqn+fallback``): the hybrid planner, ``sac+finish`` with
+  Hybrid A* planning the cases it does not park (:func:`jaxpark.planners.dispatch.fallback_planner`;
+  Hybrid A* with ``--hybrid-config`` / ``--hybrid-set``). A case's time is the policy's rollout
+  plus, where it fell back, the search; ``fallback_cases`` counts those.
 
 ``--batched`` also plans all cases of a scenario in one vmapped, jitted call
 (:func:`jaxpark.decisions.rollout_cases` with the whole group as one batch) and reports cases per second.
@@ -56,14 +60,17 @@ import jax
 import jaxpark
 from jaxpark.cases import Case
 from jaxpark.config import ConfigError, apply_overrides
-from jaxpark.planners.dispatch import hybrid_astar_planner, policy_planner
+from jaxpark.planners.dispatch import fallback_planner, hybrid_astar_planner, policy_planner
 from jaxpark.decisions import rollout_cases
 from jaxpark.trajectory import Trajectory, check_trajectory, path_quality, quality_summary
 
 LEARNED = ("sac", "dqn", "ddqn")
 #: A learned method deployed with the Reeds-Shepp finish (``--set finish=reeds_shepp``): "sac+finish".
 FINISH_SUFFIX = "+finish"
-ALL_METHODS = ("hybrid_astar",) + LEARNED + tuple(m + FINISH_SUFFIX for m in LEARNED)
+#: The hybrid planner: the method with the finish, and Hybrid A* where it does not park: "sac+fallback".
+FALLBACK_SUFFIX = "+fallback"
+ALL_METHODS = ("hybrid_astar",) + LEARNED + tuple(m + FINISH_SUFFIX for m in LEARNED) + \
+    tuple(m + FALLBACK_SUFFIX for m in LEARNED)
 
 
 def log(msg: str) -> None:
@@ -176,12 +183,23 @@ def load_learned(policy_dir: str, method: str, max_steps: int | None, finish: bo
     return policy
 
 
-def run_learned(method: str, policy, cases: list[Case], seed: int, batched: bool) -> tuple[list[dict], dict]:
+def run_learned(method: str, policy, cases: list[Case], seed: int, batched: bool,
+                fallback_config=None) -> tuple[list[dict], dict]:
     """Times ``policy`` on each case on its own (after one compiling call, ``compile_s``),
-    through the planner interface every command uses (:mod:`jaxpark.planners.dispatch`)."""
+    through the planner interface every command uses (:mod:`jaxpark.planners.dispatch`); with
+    ``fallback_config`` (a Hybrid A* config, or True for its defaults) as the hybrid planner."""
     planner = policy_planner(policy, method, seed)
-    records = [judge(case, traj) for case, traj in zip(cases, planner.plan(cases))]
+    if fallback_config is not None:
+        planner = fallback_planner(planner, hybrid_astar_planner(None if fallback_config is True else fallback_config))
+    records = []
+    for case, traj in zip(cases, planner.plan(cases)):
+        record = judge(case, traj)
+        if fallback_config is not None:
+            record.update(fallback=bool(traj.info["fallback"]), first_time_s=traj.info["first_time_s"])
+        records.append(record)
     extra = {"compile_s": planner.compile_s}
+    if fallback_config is not None:
+        extra["fallback_cases"] = sum(r["fallback"] for r in records)
     if batched:
         extra["batched"] = run_batched(policy, cases, seed)
     return records, extra
@@ -267,7 +285,7 @@ def tables(results: dict, scenarios: Sequence[str]) -> tuple[list[list[str]], li
         t2.append(row)
     detail = [["method", "scenario", "n", "median", "p95", "compile/setup", "strict", "loose", "collision",
                "length m", "shifts", "pos err m", "yaw err °", "drive s", "shifts p50/p95", "fail shifts p95",
-               "steer rate p95"]]
+               "steer rate p95", "fallback"]]
     for method, by_scen in methods.items():
         for s in scenarios:
             r = by_scen.get(s)
@@ -278,7 +296,8 @@ def tables(results: dict, scenarios: Sequence[str]) -> tuple[list[list[str]], li
                            _pct(r["strict_success"]), _pct(r["loose_success"]), _pct(r["collision_rate"]),
                            _num(r["mean_length_m"], "{:.1f}"), _num(r["mean_gear_shifts"], "{:.1f}"),
                            _num(r["mean_final_position_error_m"]), _num(r["mean_final_yaw_error_deg"], "{:.1f}"),
-                           _num(r["mean_drive_s"], "{:.1f}"), *_quality_cells(r.get("path_quality"))])
+                           _num(r["mean_drive_s"], "{:.1f}"), *_quality_cells(r.get("path_quality")),
+                           str(r["fallback_cases"]) if "fallback_cases" in r else "–"])
     batched = [["method", "scenario", "n", "cases/s", "batch wall", "compile s", "strict (env)"]]
     for method, by_scen in methods.items():
         for s in scenarios:
@@ -387,18 +406,26 @@ def main(argv: Sequence[str] | None = None) -> dict:
                      "config": {"cases": list(args.cases), "scenarios": scen_order, "n": args.n, "seed": args.seed,
                                 "methods": methods, "policies_dir": args.policies_dir, "batched": args.batched,
                                 "max_steps": args.max_steps, "env_set": list(args.env_set), "command": " ".join(sys.argv)}}
+    hybrid_cfg = None
+    if args.hybrid_config or args.hybrid_set:
+        try:
+            from jaxpark.planners import hybrid_astar
+            hybrid_cfg = hybrid_astar.load_hybrid_astar_config(args.hybrid_config, args.hybrid_set)
+        except ImportError:
+            pass               # reported below, where hybrid_astar is skipped
+        except ConfigError as e:
+            parser.error(str(e))
     for method in methods:
         by_scen: dict = {}
         if method == "hybrid_astar":
             try:
-                from jaxpark.planners import hybrid_astar
-                cfg = hybrid_astar.load_hybrid_astar_config(args.hybrid_config, args.hybrid_set) \
-                    if (args.hybrid_config or args.hybrid_set) else None
+                from jaxpark.planners import hybrid_astar  # noqa: F401
             except ImportError as e:
                 msg = f"jaxpark.planners.hybrid_astar is not importable ({e})"
                 warnings.warn(f"skipping hybrid_astar: {msg}")
                 results["skipped"][method] = msg
                 continue
+            cfg = hybrid_cfg
             for sc in scen_order:
                 log(f"hybrid_astar / {sc}: {len(groups[sc])} cases")
                 records, extra = run_hybrid(groups[sc], cfg)
@@ -406,7 +433,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
                 if args.batched:
                     by_scen[sc]["batched"] = None  # a sequential search: nothing to vmap
         else:
-            base = method.removesuffix(FINISH_SUFFIX)   # "sac+finish": sac's policy, with the finish
+            base = method.removesuffix(FINISH_SUFFIX).removesuffix(FALLBACK_SUFFIX)   # "sac+finish": sac's policy, with the finish
+            with_finish = method != base                                              # "+fallback" has the finish too
             found = {sc: policy_dir_for(base, sc, args.policies_dir, overrides) for sc in scen_order}
             if all(d is None for d, _ in found.values()):
                 looked = ", ".join(sorted({os.path.join(args.policies_dir, f"{base}_{sc}") for sc in scen_order + ["mixed"]}))
@@ -426,13 +454,15 @@ def main(argv: Sequence[str] | None = None) -> dict:
                     log(f"{method} / {sc}: {note}")
                 if policy_dir not in loaded:
                     try:
-                        loaded[policy_dir] = load_learned(policy_dir, base, args.max_steps, method != base, args.env_set)
+                        loaded[policy_dir] = load_learned(policy_dir, base, args.max_steps, with_finish, args.env_set)
                     except (ImportError, FileNotFoundError, OSError, ValueError, KeyError) as e:
                         warnings.warn(f"skipping {method} on {sc}: cannot load {policy_dir}: {e}")
                         results["skipped"][f"{method}/{sc}"] = f"cannot load {policy_dir}: {e}"
                         continue
                 log(f"{method} / {sc}: {len(groups[sc])} cases, policy {policy_dir}")
-                records, extra = run_learned(method, loaded[policy_dir], groups[sc], args.seed, args.batched)
+                fallback = (hybrid_cfg or True) if method.endswith(FALLBACK_SUFFIX) else None
+                records, extra = run_learned(method, loaded[policy_dir], groups[sc], args.seed,
+                                             args.batched and fallback is None, fallback)
                 by_scen[sc] = {**summarize(records), **extra, "policy": policy_dir, "per_case": records}
         if by_scen:
             results["methods"][method] = by_scen

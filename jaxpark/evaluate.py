@@ -12,6 +12,11 @@ changed env (a stronger safety shield, no sensor noise, ...) without retraining;
 are recorded in the JSON as ``env_overrides`` (applied after the policy's own ``deploy_env``,
 recorded as ``deploy_env``); ``--finish none|reeds_shepp`` turns the
 Reeds-Shepp finish off or on whatever the policy was trained with (default: as trained).
+``--fallback hybrid_astar`` evaluates the hybrid planner (``jaxpark.planners.dispatch.fallback_planner``):
+every case the policy's rollout does not park (the simulator's strict success) is planned again by
+Hybrid A* (``configs/hybrid_astar.yaml``) and judged by ``check_trajectory``; the JSON adds
+``fallback``, ``fallback_cases``, ``policy_strict_success`` and ``fallback_ms_per_case`` (the mean
+Hybrid A* time of those cases), and each case ``fallback`` and ``policy_strict``.
 """
 
 from __future__ import annotations
@@ -39,14 +44,18 @@ def _parser():
                    help="deploy the policy in a changed env: override a field of its env config (repeatable), "
                         "e.g. --set shield_rays=128; the observation's size cannot change")
     add_finish_argument(p)
+    p.add_argument("--fallback", choices=("hybrid_astar",),
+                   help="plan the cases the policy does not park with this planner (the hybrid planner)")
     p.add_argument("--json", default=None, help="write the results here")
     return p
 
 
-def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256) -> dict:
+def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256, fallback=None) -> dict:
     """Results dict (DESIGN.md §7) of ``policy`` (a LoadedPolicy) on a list of cases, with the path
     quality of every case (``jaxpark.trajectory.path_quality``: length, gear shifts, duration,
-    largest steering rate) and its summary over successes and failures (``path_quality``)."""
+    largest steering rate) and its summary over successes and failures (``path_quality``).
+    ``fallback`` (a :class:`jaxpark.planners.dispatch.Planner`) plans the cases the policy's
+    rollout does not park; its trajectories are always checked."""
     import numpy as np
 
     from jaxpark.decisions import rollout_cases, trajectory_from_rollout
@@ -54,6 +63,9 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256)
 
     per_case, timing = [], {"compile_s": 0.0, "run_s": 0.0}
     ec = policy.env_config
+    checked = lambda case, traj: check_trajectory(case, traj, max_speed=ec.max_speed, strict_yaw_deg=ec.strict_yaw_deg,
+                                                  strict_speed=ec.strict_speed, loose_distance=ec.loose_distance,
+                                                  loose_yaw_deg=ec.loose_yaw_deg)
     runs = rollout_cases(policy.env_params(), policy.act, cases, policy.action_repeat, seed, batch, timing)
     for index, case, one in runs:
         entry = {"name": case.name or f"case-{index:03d}", "strict": bool(one["success"]), "loose": bool(one["loose_success"]),
@@ -61,20 +73,30 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256)
         traj = trajectory_from_rollout(one, ec.dt, policy.method)
         entry.update(path_quality(traj))
         if check:
-            res = check_trajectory(case, traj, max_speed=ec.max_speed, strict_yaw_deg=ec.strict_yaw_deg,
-                                   strict_speed=ec.strict_speed, loose_distance=ec.loose_distance,
-                                   loose_yaw_deg=ec.loose_yaw_deg)
+            res = checked(case, traj)
             entry.update(strict=bool(res.ok), loose=bool(res.loose), collision=not res.collision_free or entry["collision"],
                          sim_strict=bool(one["success"]))
+        if fallback is not None:
+            entry.update(policy_strict=entry["strict"], fallback=not bool(one["success"]))
+            if entry["fallback"]:   # the policy did not park: the fallback plans the case
+                again = next(iter(fallback.plan([case])))
+                res = checked(case, again)
+                entry.update(strict=bool(res.ok), loose=bool(res.loose), collision=not res.collision_free,
+                             steps=len(again) - 1, fallback_s=float(again.time_s), **path_quality(again))
         per_case.append(entry)
     compile_s, run_s = timing["compile_s"], timing["run_s"]
     n = len(per_case)
     mean = lambda key: float(np.mean([c[key] for c in per_case])) if n else 0.0
     timeout = float(np.mean([not c["strict"] and not c["collision"] and c["steps"] >= int(ec.max_steps) for c in per_case])) if n else 0.0
+    extra = {}
+    if fallback is not None:
+        fallen = [c["fallback_s"] for c in per_case if c["fallback"]]
+        extra = {"fallback": fallback.method, "fallback_cases": len(fallen), "policy_strict_success": mean("policy_strict"),
+                 "fallback_ms_per_case": round(1000 * float(np.mean(fallen)), 3) if fallen else 0.0}
     return {"n": n, "strict_success": mean("strict"), "loose_success": mean("loose"), "collision_rate": mean("collision"),
             "timeout_rate": timeout, "mean_steps": mean("steps"), "method": policy.method, "policy": policy.path,
             "checked": bool(check), "compile_s": round(max(compile_s, 0.0), 3),
-            "plan_ms_per_case": round(1000 * run_s / max(n, 1), 3), "path_quality": quality_summary(per_case),
+            "plan_ms_per_case": round(1000 * run_s / max(n, 1), 3), **extra, "path_quality": quality_summary(per_case),
             "per_case": per_case}
 
 
@@ -124,7 +146,11 @@ def main(argv=None) -> int:
     if not cases:
         print("error: no cases", file=sys.stderr)
         return 2
-    result = evaluate(policy, cases, seed=args.seed, check=check, batch=args.batch)
+    fallback = None
+    if args.fallback:
+        from jaxpark.planners.dispatch import hybrid_astar_planner
+        fallback = hybrid_astar_planner()
+    result = evaluate(policy, cases, seed=args.seed, check=check, batch=args.batch, fallback=fallback)
     result["source"] = args.cases or f"{args.scenario} x {args.episodes} (seed {args.seed})"
     if getattr(policy, "deploy_env", ()):   # the policy's own deployment overrides, applied before --set
         result["deploy_env"] = list(policy.deploy_env)

@@ -4,6 +4,7 @@
     python -m jaxpark.plan --method hybrid_astar --cases tpcap/Case1.csv tpcap/Case2.csv --out out/tpcap
     python -m jaxpark.plan --method hybrid_astar --cases cases.json --out out/ha --set margin=0.1
     python -m jaxpark.plan --method sac --policy policies/sac_perpendicular --cases cases.json --out out/sac
+    python -m jaxpark.plan --method sac --policy policies/sac_mixed --fallback hybrid_astar --cases cases.json --out out/hybrid
 
 Writes ``OUT/NAME.csv`` (columns ``t,x,y,yaw,v,steer``, DESIGN.md section 6) for each case and
 ``OUT/summary.json``::
@@ -36,6 +37,10 @@ Methods:
   agree case for case for the same ``--seed``); ``--set key=value`` overrides fields of the
   policy's ``EnvConfig`` (e.g. ``max_steps=500``); ``--finish none|reeds_shepp`` turns the
   Reeds-Shepp finish off or on (default: as the policy was trained).
+- a learned method with ``--fallback hybrid_astar``: the hybrid planner. The policy plans every
+  case; a case its rollout does not park is planned again by Hybrid A* (``--config`` is then
+  the Hybrid A* config), whose trajectory is written; ``time_s`` is the time of both, and the
+  record's ``info`` says ``fallback`` (true where Hybrid A* planned it) and ``first_time_s``.
 
 Exit status: 0 on success (whatever the planning results), 2 on a usage error, a bad case file
 (the message names the file, case and field), a bad config or an unloadable policy.
@@ -50,7 +55,7 @@ import re
 import sys
 
 from jaxpark.cli import add_finish_argument, finish_overrides
-from jaxpark.planners.dispatch import LEARNED, METHODS
+from jaxpark.planners.dispatch import FALLBACKS, LEARNED, METHODS
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -61,7 +66,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--cases", required=True, action="extend", nargs="+", metavar="FILE",
                    help="case file(s): jaxpark-cases JSON or TPCAP CSV (several: --cases A B or --cases A --cases B)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
-    p.add_argument("--config", metavar="YAML", help="Hybrid A* config (hybrid_astar only)")
+    p.add_argument("--fallback", choices=FALLBACKS,
+                   help="learned methods: plan the cases the policy does not park with this planner (the hybrid planner)")
+    p.add_argument("--config", metavar="YAML", help="Hybrid A* config (hybrid_astar, or the --fallback)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="config override (repeatable): Hybrid A* keys, or EnvConfig keys for learned methods")
     p.add_argument("--seed", type=int, default=12345,
@@ -115,8 +122,11 @@ def main(argv=None) -> int:
         parser.error(f"--method {args.method} needs --policy DIR (a trained policy directory)")
     if args.method == "hybrid_astar" and args.policy:
         parser.error("--policy is only for the learned methods (sac, dqn, ddqn)")
-    if args.method in LEARNED and args.config:
-        parser.error("--config is the Hybrid A* config; for a learned policy use --set KEY=VALUE on its EnvConfig")
+    if args.method == "hybrid_astar" and args.fallback:
+        parser.error("--fallback is only for the learned methods (Hybrid A* is the fallback)")
+    if args.method in LEARNED and args.config and not args.fallback:
+        parser.error("--config is the Hybrid A* config (of hybrid_astar or the --fallback); "
+                     "for a learned policy use --set KEY=VALUE on its EnvConfig")
     if args.method == "hybrid_astar" and args.finish != "policy":
         parser.error("--finish is only for the learned methods (Hybrid A* plans all the way to the spot)")
 
@@ -146,7 +156,7 @@ def main(argv=None) -> int:
             planner = make_planner("hybrid_astar", config=args.config, overrides=args.overrides)
         else:
             planner = make_planner(args.method, policy=args.policy, overrides=args.overrides + finish_overrides(args.finish),
-                                   seed=args.seed)
+                                   seed=args.seed, config=args.config, fallback=args.fallback)
             got = getattr(planner.policy, "method", args.method)
             if got and got != args.method:
                 print(f"warning: {args.policy} holds a {got!r} policy, run as --method {args.method}", file=sys.stderr)
@@ -159,7 +169,7 @@ def main(argv=None) -> int:
 
     records = {}
     trajectories = planner.plan(cases)
-    for case, fname in tqdm(list(zip(cases, names)), desc=f"{args.method}", unit="case", file=sys.stderr,
+    for case, fname in tqdm(list(zip(cases, names)), desc=planner.method, unit="case", file=sys.stderr,
                             disable=args.no_progress):
         traj = next(trajectories)
         origin = tuple(getattr(case, "origin", (0.0, 0.0)))
@@ -174,7 +184,7 @@ def main(argv=None) -> int:
     times = sorted(r["time_s"] for r in records.values())
     frac = lambda key: sum(bool(r[key]) for r in records.values()) / n
     summary = {
-        "method": args.method, "compile_s": round(planner.compile_s, 6), "cases": records,
+        "method": planner.method, "compile_s": round(planner.compile_s, 6), "cases": records,
         "n": n, "strict_success": frac("strict"), "loose_success": frac("loose"),
         "collision_rate": frac("collision"), "median_time_s": times[n // 2] if n % 2 else 0.5 * (times[n // 2 - 1] + times[n // 2]),
         "max_time_s": times[-1],
@@ -182,6 +192,9 @@ def main(argv=None) -> int:
         "policy": os.path.abspath(args.policy) if args.policy else None, "config": planner.config,
         "path_quality": quality_summary([{**r, "duration_s": r["drive_s"]} for r in records.values()]),
     }
+    fallen = sum(bool(r["info"].get("fallback")) for r in records.values())
+    if args.fallback:
+        summary["fallback_cases"] = fallen
     tpcap = [r["tpcap_success"] for r in records.values() if "tpcap_success" in r]
     if tpcap:
         summary["tpcap_success"] = sum(tpcap) / len(tpcap)
@@ -190,9 +203,10 @@ def main(argv=None) -> int:
         write_json(os.path.join(args.out, "summary.json"), _jsonable(summary))
     except WriteError as e:
         return _fail(str(e))
-    print(f"{args.method}: {n} cases, strict {summary['strict_success']:.0%}, loose {summary['loose_success']:.0%}, "
+    print(f"{planner.method}: {n} cases, strict {summary['strict_success']:.0%}, loose {summary['loose_success']:.0%}, "
           f"collisions {summary['collision_rate']:.0%}, "
           + (f"TPCAP solved {sum(tpcap)}/{len(tpcap)}, " if tpcap else "")
+          + (f"{fallen} by the {args.fallback} fallback, " if args.fallback else "")
           + f"median {summary['median_time_s'] * 1e3:.1f} ms "
           f"-> {os.path.join(args.out, 'summary.json')}")
     return 0

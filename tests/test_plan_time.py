@@ -65,7 +65,7 @@ def test_plan_time_json_and_markdown(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "jaxpark.policies", standin)
     policies = tmp_path / "policies"
     (policies / "sac_perpendicular").mkdir(parents=True)  # dqn has none: skipped with a warning
-    methods = (["hybrid_astar"] if _has_hybrid_astar() else []) + ["sac", "dqn"]
+    methods = (["hybrid_astar", "sac+fallback"] if _has_hybrid_astar() else []) + ["sac", "dqn"]
     out_json, out_md = tmp_path / "out" / "plan_time.json", tmp_path / "out" / "table2.md"
     with pytest.warns(UserWarning, match="skipping dqn"):
         plan_time.main(["--cases", str(cases_path), "--methods", ",".join(methods), "--policies-dir", str(policies),
@@ -75,7 +75,7 @@ def test_plan_time_json_and_markdown(tmp_path, monkeypatch, capsys):
     assert set(data) >= {"methods", "machine"}
     assert {"cpu", "cores", "jax"} <= set(data["machine"])
     assert "dqn" not in data["methods"] and "dqn" in data["skipped"]
-    expected = {"sac"} | ({"hybrid_astar"} if "hybrid_astar" in methods else set())
+    expected = {"sac"} | ({"hybrid_astar", "sac+fallback"} if "hybrid_astar" in methods else set())
     assert set(data["methods"]) == expected
     for method in expected:
         r = data["methods"][method]["perpendicular"]
@@ -93,6 +93,12 @@ def test_plan_time_json_and_markdown(tmp_path, monkeypatch, capsys):
         ha = data["methods"]["hybrid_astar"]["perpendicular"]
         assert ha["strict_success"] == 1.0 and ha["loose_success"] == 1.0 and ha["collision_rate"] == 0.0
         assert all(c["strict"] and c["drivable"] and not c["collision"] for c in ha["per_case"])
+        # the hybrid planner: the constant action never parks, so Hybrid A* plans both cases
+        hybrid = data["methods"]["sac+fallback"]["perpendicular"]
+        assert hybrid["fallback_cases"] == 2 and hybrid["strict_success"] == 1.0 and "batched" not in hybrid
+        for c, h in zip(hybrid["per_case"], ha["per_case"]):
+            assert c["fallback"] and c["time_s"] > c["first_time_s"] > 0
+            assert (c["samples"], c["gear_shifts"]) == (h["samples"], h["gear_shifts"])   # Hybrid A*'s plan
     sac = data["methods"]["sac"]["perpendicular"]
     assert sac["compile_s"] > 0
     batched = sac["batched"]

@@ -4,12 +4,17 @@
 >>> for case, traj in zip(cases, planner.plan(cases)):     # one Trajectory per case, in order
 ...     traj.time_s                                        # that case's planning wall time (s)
 >>> planner.compile_s                                      # the one-time cost before the first case
+>>> hybrid = make_planner("sac", policy="policies/sac_mixed", fallback="hybrid_astar")
 
 ``python -m jaxpark.plan``, ``python -m jaxpark.render`` and ``benchmarks/plan_time.py`` all plan
 through this module. A learned policy is driven by the one decision loop,
 :func:`jaxpark.decisions.rollout_cases`, with the per-case noise keys of ``evaluate``, one case per
 call so that each case is timed on its own: ``plan`` and ``evaluate --cases`` give the same
 outcome for every case with the same seed.
+
+A learned method with ``fallback="hybrid_astar"`` is the hybrid planner (:func:`fallback_planner`):
+the policy plans every case, and a case its rollout does not park (the simulator's strict
+success) is planned again by Hybrid A*, whose trajectory is returned, timed as both together.
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ from jaxpark.trajectory import Trajectory
 
 LEARNED = ("sac", "dqn", "ddqn")
 METHODS = LEARNED + ("hybrid_astar",)
+#: Planners a learned method can fall back on (``make_planner(..., fallback=)``).
+FALLBACKS = ("hybrid_astar",)
 
 
 @dataclasses.dataclass
@@ -91,6 +98,31 @@ def policy_planner(policy, method: str | None = None, seed: int = 0, batch: int 
     return Planner(method=method, config=to_dict(policy.env_config), run=run, policy=policy)
 
 
+def fallback_planner(first: Planner, second: Planner) -> Planner:
+    """The hybrid planner: ``first`` plans every case; where its trajectory does not park
+    (``Trajectory.success`` False: for a learned policy the simulator's strict success, known
+    without planning anything more), ``second`` plans the case from its start and its
+    trajectory is returned instead. A case's ``time_s`` is the time of every planner that ran
+    on it (the fallback runs only after the first has failed); ``info["fallback"]`` says whether
+    the second planned it and ``info["first_time_s"]`` is the first's share. ``compile_s`` is the
+    sum of both one-time costs; the method is ``"FIRST+SECOND"``, e.g. ``sac+hybrid_astar``."""
+
+    def run(planner: Planner, cases: list[Case]) -> Iterator[Trajectory]:
+        for case, traj in zip(cases, first.plan(cases)):
+            shared = {"first_method": first.method, "first_time_s": float(traj.time_s)}
+            if traj.success:
+                out = dataclasses.replace(traj, info={**traj.info, **shared, "fallback": False})
+            else:
+                again = next(iter(second.plan([case])))
+                out = dataclasses.replace(again, time_s=float(traj.time_s) + float(again.time_s),
+                                          info={**again.info, **shared, "fallback": True})
+            planner.compile_s = first.compile_s + second.compile_s
+            yield out
+
+    return Planner(method=f"{first.method}+{second.method}", run=run, policy=first.policy,
+                   config={first.method: first.config, "fallback": {second.method: second.config}})
+
+
 def load_policy(directory: str, overrides: Sequence[str] = ()):
     """:func:`jaxpark.policies.load_policy` of ``directory`` deployed with env ``overrides``
     (``key=value`` on its ``EnvConfig``); a ``ValueError`` that names the directory if it cannot."""
@@ -106,25 +138,33 @@ def load_policy(directory: str, overrides: Sequence[str] = ()):
 
 
 def make_planner(method: str, policy=None, config=None, overrides: Sequence[str] = (), seed: int = 0,
-                 batch: int = 1) -> Planner:
+                 batch: int = 1, fallback: str | None = None) -> Planner:
     """The :class:`Planner` of ``method`` (one of :data:`METHODS`). Learned methods need
     ``policy`` (a directory or a loaded policy; ``overrides`` then change its env); Hybrid A*
-    takes ``config`` and ``overrides`` of its own config."""
+    takes ``config`` and ``overrides`` of its own config. ``fallback="hybrid_astar"`` (learned
+    methods only) plans the cases the policy does not park with Hybrid A* (``config`` is then
+    its config): :func:`fallback_planner`."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if fallback is not None and fallback not in FALLBACKS:
+        raise ValueError(f"unknown fallback {fallback!r}; choose one of {', '.join(FALLBACKS)}")
     if method == "hybrid_astar":
         if policy is not None:
             raise ValueError("a policy is only for the learned methods (sac, dqn, ddqn)")
+        if fallback is not None:
+            raise ValueError("a fallback is only for the learned methods (Hybrid A* is the fallback)")
         return hybrid_astar_planner(config, overrides)
     if policy is None:
         raise ValueError(f"method {method!r} needs a policy directory (a trained policy)")
-    if config is not None:
+    if config is not None and fallback is None:
         raise ValueError("config is the Hybrid A* config; change a learned policy's env with overrides")
     if isinstance(policy, (str, os.PathLike)):
         policy = load_policy(os.fspath(policy), overrides)
     elif overrides:
         policy = policy.with_env(overrides)
-    return policy_planner(policy, method, seed, batch)
+    learned = policy_planner(policy, method, seed, batch)
+    return learned if fallback is None else fallback_planner(learned, hybrid_astar_planner(config))
 
 
-__all__ = ["LEARNED", "METHODS", "Planner", "hybrid_astar_planner", "policy_planner", "load_policy", "make_planner"]
+__all__ = ["LEARNED", "METHODS", "FALLBACKS", "Planner", "hybrid_astar_planner", "policy_planner", "fallback_planner",
+           "load_policy", "make_planner"]
