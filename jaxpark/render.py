@@ -29,6 +29,7 @@ Command line::
     python -m jaxpark.render --cases cases/perpendicular.json --out lots.png            # lots only
     python -m jaxpark.render --cases FILE --method hybrid_astar --out fig2.png           # plan + draw
     python -m jaxpark.render --cases FILE --method sac --policy policies/sac_mixed --seed 12345 --out sac.png
+    python -m jaxpark.render --cases FILE --method sac --policy policies/sac_mixed --fallback hybrid_astar --out hybrid.png
     python -m jaxpark.render --cases FILE --trajectory plans/ --out plans.png            # plan's DIR
     python -m jaxpark.render --cases FILE --case perp-003 --method hybrid_astar --out ep.gif
     python -m jaxpark.render --cases tpcap/Case1.csv --method hybrid_astar --out case1.png   # a TPCAP case
@@ -755,9 +756,10 @@ def _run_label(path: str) -> str:
 # The command line.
 
 def _plan(cases: list[Case], method: str, policy: str | None, hybrid_config: str | None, seed: int,
-          finish: str = "policy") -> list[Trajectory]:
+          finish: str = "policy", fallback: str | None = None) -> list[Trajectory]:
     """The trajectories of ``method`` on ``cases``, planned by the one planner interface
-    (:func:`jaxpark.planners.dispatch.make_planner`), as ``python -m jaxpark.plan`` plans them."""
+    (:func:`jaxpark.planners.dispatch.make_planner`), as ``python -m jaxpark.plan`` plans them
+    (with ``fallback``, the hybrid planner; ``hybrid_config`` is then the fallback's)."""
     from jaxpark.planners.dispatch import make_planner
 
     if method == "hybrid_astar":
@@ -766,7 +768,9 @@ def _plan(cases: list[Case], method: str, policy: str | None, hybrid_config: str
         from jaxpark.cli import finish_overrides
 
         overrides = finish_overrides(finish)
-        planner = make_planner(method, policy=policy, seed=seed, **({"overrides": overrides} if overrides else {}))
+        extra = {"fallback": fallback, "config": hybrid_config} if fallback else {}
+        planner = make_planner(method, policy=policy, seed=seed, **({"overrides": overrides} if overrides else {}),
+                               **extra)
         got = getattr(planner.policy, "method", method)
         if got and got != method:
             warnings.warn(f"{policy} holds a {got!r} policy, drawn as --method {method}")
@@ -878,7 +882,7 @@ def _select(cases: list[Case], names: Sequence[str] | None, max_cases: int, path
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from jaxpark.planners.dispatch import LEARNED, METHODS
+    from jaxpark.planners.dispatch import FALLBACKS, LEARNED, METHODS
 
     parser = argparse.ArgumentParser(
         prog="python -m jaxpark.render", description=__doc__.split("\n\n")[0],
@@ -894,8 +898,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     from jaxpark.cli import add_finish_argument
 
     add_finish_argument(parser)
+    parser.add_argument("--fallback", choices=FALLBACKS,
+                        help="a learned --method with this planner on the cases it does not park (the hybrid planner)")
     parser.add_argument("--hybrid-config", metavar="YAML",
-                        help="Hybrid A* config (default: configs/hybrid_astar.yaml when present, else the planner's defaults)")
+                        help="Hybrid A* config, of --method hybrid_astar or the --fallback (default: "
+                             "configs/hybrid_astar.yaml when present, else the planner's defaults)")
     parser.add_argument("--seed", type=int, default=12345,
                         help="seed of the sensor noise of a learned --method (default 12345, as evaluate and plan)")
     parser.add_argument("--trajectory", metavar="CSV_OR_JSON_OR_DIR",
@@ -930,8 +937,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"--method {args.method} needs --policy DIR (e.g. policies/{args.method}_perpendicular)")
         if args.method == "hybrid_astar" and args.policy:
             parser.error("--policy is only for the learned methods (sac, dqn, ddqn)")
-        if args.hybrid_config and args.method != "hybrid_astar":
-            parser.error("--hybrid-config needs --method hybrid_astar")
+        if args.fallback and args.method not in LEARNED:
+            parser.error("--fallback needs a learned --method (sac, dqn, ddqn)")
+        if args.hybrid_config and args.method != "hybrid_astar" and not args.fallback:
+            parser.error("--hybrid-config needs --method hybrid_astar or --fallback hybrid_astar")
         if args.finish != "policy" and args.method not in LEARNED:
             parser.error("--finish needs a learned --method (sac, dqn, ddqn)")
         if args.max_cases < 1:
@@ -944,7 +953,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         trajectories: list[Trajectory | None] = [None] * len(cases)
         if args.method:
             t0 = time.perf_counter()
-            trajectories = _plan(cases, args.method, args.policy, args.hybrid_config, args.seed, args.finish)
+            trajectories = _plan(cases, args.method, args.policy, args.hybrid_config, args.seed, args.finish,
+                                 args.fallback)
             print(f"planned {len(cases)} case(s) with {args.method} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
         elif args.trajectory:
             trajectories, method = _trajectories_from(args.trajectory, cases)

@@ -557,8 +557,11 @@ def test_cli_passes_seed_and_hybrid_config_to_the_planner(lot, tmp_path, monkeyp
     yaml.write_text("margin: 0.1\n")
     assert render.main(args + ["--method", "hybrid_astar", "--hybrid-config", str(yaml)]) == 0
     assert render.main(args + ["--method", "hybrid_astar"]) == 0
+    assert render.main(args + ["--method", "sac", "--policy", str(tmp_path), "--fallback", "hybrid_astar",
+                               "--hybrid-config", str(yaml)]) == 0
     assert calls == [("ddqn", {"policy": str(tmp_path), "seed": 7}), ("hybrid_astar", {"config": str(yaml)}),
-                     ("hybrid_astar", {"config": None})]
+                     ("hybrid_astar", {"config": None}),
+                     ("sac", {"policy": str(tmp_path), "seed": 12345, "fallback": "hybrid_astar", "config": str(yaml)})]
 
 
 def test_cli_planning_errors_are_one_line(lot, tmp_path, capsys, monkeypatch):
@@ -579,7 +582,8 @@ def test_cli_planning_errors_are_one_line(lot, tmp_path, capsys, monkeypatch):
     usage_error(["--policy", str(tmp_path)], ["--policy needs --method"])
     usage_error(["--method", "hybrid_astar", "--policy", str(tmp_path)], ["--policy is only for the learned methods"])
     usage_error(["--method", "sac", "--policy", str(tmp_path), "--hybrid-config", "ha.yaml"],
-                ["--hybrid-config needs --method hybrid_astar"])
+                ["--hybrid-config needs --method hybrid_astar or --fallback hybrid_astar"])
+    usage_error(["--method", "hybrid_astar", "--fallback", "hybrid_astar"], ["--fallback needs a learned --method"])
 
     def error(extra, message):
         assert render.main(args + extra) == 2
