@@ -68,6 +68,11 @@ time_limit_clock: cpu     # cpu: this process's CPU time (the same budget on a b
                           #    wall: elapsed real time
 max_expansions: 20000     # node expansions over both trees
 
+# --- Moving obstacles: planned around as static boxes where they stand at t = 0; then the start
+#     is delayed, 0.5 s at a time, until the pedestrians predicted along the path (the simulator's
+#     law, yielding to the car) meet it nowhere (jaxpark.planners.hybrid_astar.waiting).
+wait_for_moving_s: 10.0   # s, the longest wait; 0 = never wait
+
 # --- Speed profile of the returned trajectory (DESIGN.md section 2).
 dt: 0.1                   # s, sample period
 max_speed: 2.5            # m/s

@@ -208,6 +208,40 @@ def moving_obstacle_track(case: Case, n_samples: int, dt: float, car_poses=None)
     return np.stack(track)
 
 
+def substep_poses(traj: Trajectory, substeps: int = 4):
+    """Poses between the samples: ``(x, y, yaw, t)``, each ``f64[(T - 1) substeps + 1]``, with
+    ``substeps`` evenly spaced poses per interval (linear in position, yaw along the shorter
+    turn), then the last sample."""
+    if len(traj) < 2:
+        return traj.x, traj.y, traj.yaw, np.zeros(len(traj))
+    frac = np.arange(substeps) / substeps
+    dyaw = np.angle(np.exp(1j * np.diff(traj.yaw)))
+    between = lambda a, d: np.append((a[:-1, None] + d[:, None] * frac).reshape(-1), a[-1])
+    xs, ys = between(traj.x, np.diff(traj.x)), between(traj.y, np.diff(traj.y))
+    yaws = between(traj.yaw, dyaw)
+    dt = traj.dt
+    return xs, ys, yaws, np.arange(xs.size) / substeps * (dt if dt > 0 else 0.0)
+
+
+def moving_hits(case: Case, traj: Trajectory, substeps: int = 4, margin: float = 0.0) -> np.ndarray:
+    """``bool[S]``: at each pose of :func:`substep_poses`, whether the footprint meets a moving
+    obstacle (grown by ``margin`` m on every side) where the simulator's motion law puts it,
+    yielding to this trajectory's car (:func:`moving_obstacle_track`, interpolated between
+    samples). All False without moving obstacles."""
+    case = jax.device_get(case)
+    xs, ys, yaws, sample_time = substep_poses(traj, substeps)
+    n, dt = len(traj), traj.dt
+    if not bool(np.any(case.moving_mask)) or n < 2 or dt <= 0:
+        return np.zeros(xs.size, bool)
+    track = moving_obstacle_track(case, n, dt, np.stack([traj.x, traj.y, traj.yaw], axis=1))
+    k = np.minimum(np.floor(sample_time / dt).astype(int), n - 1)
+    w = (sample_time / dt - k)[:, None, None]
+    boxes = (track[k] * (1 - w) + track[np.minimum(k + 1, n - 1)] * w)[..., :5]
+    boxes = boxes + np.asarray([0.0, 0.0, 0.0, 2.0 * margin, 2.0 * margin], np.float32)
+    feet = case.car.footprint(xs, ys, yaws)
+    return np.asarray(np.any(geometry.boxes_overlap(feet[:, None], boxes) & case.moving_mask, axis=1))
+
+
 def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed: float = 2.5,
                      strict_yaw_deg: float = 5.0, strict_speed: float = 0.2, loose_distance: float = 0.5,
                      loose_yaw_deg: float = 10.0, start_tolerance: float = 1e-3) -> TrajectoryCheck:
@@ -263,28 +297,14 @@ def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed:
     drivable = not problems
 
     # Collisions, with `substeps` interpolated poses per interval.
-    n = len(traj)
-    frac = np.arange(substeps) / substeps
-    if n > 1:
-        xs = (traj.x[:-1, None] + dx[:, None] * frac).reshape(-1)
-        ys = (traj.y[:-1, None] + dy[:, None] * frac).reshape(-1)
-        yaws = (traj.yaw[:-1, None] + dyaw[:, None] * frac).reshape(-1)
-        xs, ys, yaws = np.append(xs, traj.x[-1]), np.append(ys, traj.y[-1]), np.append(yaws, traj.yaw[-1])
-    else:
-        xs, ys, yaws = traj.x, traj.y, traj.yaw
-    sample_time = np.arange(xs.size) / substeps * (dt if dt > 0 else 0.0)
+    xs, ys, yaws, sample_time = substep_poses(traj, substeps)
     feet = car.footprint(xs, ys, yaws)
     lot = np.asarray(case.lot)
     wall = np.asarray(geometry.box_outside_lot(feet, lot[0], lot[1]))
     static = np.asarray(geometry.overlaps_static(feet, *case.static_obstacles()))
     hits = wall | static
     if bool(np.any(case.moving_mask)) and dt > 0:
-        track = moving_obstacle_track(case, n, dt, np.stack([traj.x, traj.y, traj.yaw], axis=1))
-        k = np.minimum(np.floor(sample_time / dt).astype(int), n - 1)
-        w = (sample_time / dt - k)[:, None, None]
-        interp = track[k] * (1 - w) + track[np.minimum(k + 1, n - 1)] * w
-        moving_hit = np.any(geometry.boxes_overlap(feet[:, None], interp[..., :5]) & case.moving_mask, axis=1)
-        hits = hits | moving_hit
+        hits = hits | moving_hits(case, traj, substeps)
     if hits.any():
         first = int(np.argmax(hits))
         what = "a wall" if wall[first] else ("a static obstacle" if static[first] else "a moving obstacle")

@@ -309,6 +309,46 @@ def test_moving_obstacles_are_seen_at_t0():
     assert "t = 0" in traj.info["moving_obstacles"]
 
 
+def test_the_plan_waits_for_a_pedestrian_who_would_walk_into_it():
+    """tests/data/pedestrian_crossing.json (a mixed lot of seed 12345): planned around the
+    pedestrian where it stands at t = 0, the path meets it 3 s in; held 2.5 s at its start, the
+    same path is clear of it as the check moves it."""
+    case = jaxpark.load_cases(os.path.join(ROOT, "tests", "data", "pedestrian_crossing.json"))[0]
+    eager = ha.plan(case, ha.node_budget_config(wait_for_moving_s=0.0))
+    check = jaxpark.check_trajectory(case, eager)
+    assert not check.collision_free and "moving obstacle" in check.problems[0]
+    assert eager.info["waited_s"] == 0.0 and eager.info["clear_of_moving"] is None
+
+    waits = ha.plan(case, ha.node_budget_config())
+    assert jaxpark.check_trajectory(case, waits).ok
+    assert waits.success and waits.info["clear_of_moving"] is True
+    assert waits.info["waited_s"] == pytest.approx(2.5)
+    k = len(waits) - len(eager)
+    assert k == 25 and np.allclose(waits.t, np.arange(len(waits)) * 0.1)
+    assert np.all(waits.v[:k] == 0) and np.all(waits.x[:k] == eager.x[0]) and np.all(waits.yaw[:k] == eager.yaw[0])
+    for column in ("x", "y", "yaw", "v", "steer"):                  # then the same path, 2.5 s later
+        np.testing.assert_array_equal(getattr(waits, column)[k:], getattr(eager, column))
+    # a shorter wait is not clear: the one taken is the first 0.5 s step that is
+    from jaxpark.planners.hybrid_astar.waiting import delayed
+    from jaxpark.trajectory import moving_hits
+    assert moving_hits(case, delayed(eager, 20)).any() and not moving_hits(case, delayed(eager, 25)).any()
+    # a limit below the wait it needs: the plan as it was, flagged
+    short = ha.plan(case, ha.node_budget_config(wait_for_moving_s=2.0))
+    assert short.info["clear_of_moving"] is False and short.info["waited_s"] == 0.0 and len(short) == len(eager)
+
+
+def test_a_lot_without_pedestrians_is_not_waited_for(lots):
+    traj = ha.plan(lots["perpendicular"][0], CFG)
+    assert traj.info["waited_s"] == 0.0 and traj.info["clear_of_moving"] is None and traj.info["moving_obstacles"] == "none"
+
+
+def test_bad_wait_for_moving_is_refused():
+    case = jaxpark.cases.case_from_json(casekit.case_dict())
+    for bad in (-1.0, 500.0, float("nan")):
+        with pytest.raises(ValueError, match="wait_for_moving_s must be in \\[0, 120\\] s"):
+            ha.plan(case, ha.HybridAStarConfig(wait_for_moving_s=bad))
+
+
 def test_config_yaml_matches_defaults_and_overrides():
     cfg = ha.load_hybrid_astar_config(os.path.join(ROOT, "configs", "hybrid_astar.yaml"))
     assert cfg == ha.HybridAStarConfig()

@@ -51,10 +51,13 @@ DEMO_SALT = 0xDE30
 def planner_config(config: DemoConfig = DemoConfig()):
     """The Hybrid A* config of the demonstrations: the node budget ``config.max_expansions`` and
     no clock limit (:func:`jaxpark.planners.hybrid_astar.node_budget_config`), within
-    ``config.curvature_scale`` of the curvature limit."""
+    ``config.curvature_scale`` of the curvature limit. It does not wait for the pedestrians
+    (``wait_for_moving_s=0``): the tracker drives the path through the simulator, whose
+    pedestrians yield, and the shipped policies were trained on demonstrations planned so."""
     from jaxpark.planners.hybrid_astar import node_budget_config
 
-    return node_budget_config(curvature_scale=config.curvature_scale, max_expansions=config.max_expansions)
+    return node_budget_config(curvature_scale=config.curvature_scale, max_expansions=config.max_expansions,
+                              wait_for_moving_s=0.0)
 
 
 def plan_references(params: EnvParams, n_lots: int, seed: int, planner=None, max_steps: int = 600,

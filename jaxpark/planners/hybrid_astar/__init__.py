@@ -12,6 +12,7 @@ Pure NumPy on the host (no JAX is imported by this package), split by concern:
 - :mod:`.heuristic`: max(obstacle-free Reeds-Shepp tables, 2-D grid Dijkstra).
 - :mod:`.search`: the (bidirectional) tree search, analytic shots and the search budget.
 - :mod:`.profile`: the speed profile that samples the path every dt.
+- :mod:`.waiting`: the start delay that lets the predicted pedestrians pass.
 - :mod:`.planner`: :func:`plan`, which puts them together.
 
 The search runs over a grid of cells ``(x, y, yaw)`` that each hold one *continuous* pose. A
@@ -26,7 +27,9 @@ which no primitive runs its whole length: a car in a narrow slot) the node is ex
 smaller ``tight_margin``, sampled so that it covers the sweep, and its children are told apart
 on a much finer grid, so the many small back-and-forth moves out of a slot survive.
 By default two trees run, forward from the start and backward from the goal, joined by shots.
-Moving obstacles are treated as static boxes at their t = 0 place (this is a static planner).
+Moving obstacles are treated as static boxes at their t = 0 place (this is a static planner);
+:mod:`.waiting` then holds a found path at its start until the pedestrians, predicted along it
+by the simulator's law, meet it nowhere (``wait_for_moving_s``).
 
 A search stops at ``max_expansions`` or, when ``time_limit_s > 0``, at that clock budget
 (``time_limit_s = 0``: the node budget only, so the plan does not depend on the machine).

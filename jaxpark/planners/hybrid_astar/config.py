@@ -86,6 +86,9 @@ class HybridAStarConfig:
     time_limit_clock: str = "cpu"       # "cpu": this process's CPU time (steady on a shared
                                         # machine); "wall": elapsed real time
     max_expansions: int = 20000         # node expansions over both trees
+    # Moving obstacles: planned around where they stand at t = 0, then waited for (.waiting).
+    wait_for_moving_s: float = 10.0     # s: the start is delayed, 0.5 s at a time and at most this
+                                        # long, until the predicted pedestrians meet the path nowhere; 0: never
     # Speed profile of the output trajectory.
     dt: float = 0.1                     # s, sample period
     max_speed: float = 2.5              # m/s
@@ -114,7 +117,7 @@ def node_budget_config(**overrides) -> HybridAStarConfig:
 def as_config(config: HybridAStarConfig | dict | None) -> HybridAStarConfig:
     """``config`` as a checked :class:`HybridAStarConfig` (``None``: the defaults; a dict goes
     through :func:`jaxpark.config.from_dict`). Raises ``ValueError`` on a bad ``direction``,
-    ``time_limit_clock`` or a negative ``time_limit_s``."""
+    ``time_limit_clock``, a negative ``time_limit_s`` or ``wait_for_moving_s`` outside [0, 120]."""
     cfg = HybridAStarConfig() if config is None else config
     if isinstance(cfg, dict):
         cfg = from_dict(HybridAStarConfig, cfg)
@@ -130,4 +133,6 @@ def as_config(config: HybridAStarConfig | dict | None) -> HybridAStarConfig:
         raise ValueError(f"tight_cell must be > 0 and tight_yaw_bins >= 1, got {cfg.tight_cell}, {cfg.tight_yaw_bins}")
     if not cfg.time_limit_s >= 0.0:
         raise ValueError(f"time_limit_s must be >= 0 (0: no clock limit), got {cfg.time_limit_s}")
+    if not 0.0 <= cfg.wait_for_moving_s <= 120.0:
+        raise ValueError(f"wait_for_moving_s must be in [0, 120] s (0: never wait), got {cfg.wait_for_moving_s}")
     return cfg

@@ -12,6 +12,7 @@ from .primitives import Primitives
 from .problem import Problem
 from .profile import timed_trajectory
 from .search import SearchBudget, run_searches
+from .waiting import wait_for_moving
 
 __all__ = ["plan"]
 
@@ -24,7 +25,12 @@ def plan(case, config: HybridAStarConfig | dict | None = None) -> Trajectory:
     with the 1 s CPU-time limit; :func:`~jaxpark.planners.hybrid_astar.node_budget_config` gives
     one without a clock, whose plans are the same on every machine).
 
-    ``time_s`` is the planning wall time (setup of the 2-D heuristic, search, shot and timing;
+    With moving obstacles in the lot and ``wait_for_moving_s > 0``, a found path is then held at
+    its start until the pedestrians predicted along it leave it clear (:mod:`.waiting`;
+    ``info["waited_s"]``, and ``info["clear_of_moving"]`` False when no delay up to the limit
+    does).
+
+    ``time_s`` is the planning wall time (setup of the 2-D heuristic, search, shot, timing and wait;
     the once-per-process Reeds-Shepp tables are reported separately as ``info["setup_s"]``).
     ``success`` says the search reached the goal pose with a collision-free path; it never raises
     for an unsolved case: the best partial path (the expanded node closest to the goal by the
@@ -41,6 +47,10 @@ def plan(case, config: HybridAStarConfig | dict | None = None) -> Trajectory:
     prims = Primitives(prob, cfg)
     result = run_searches(prob, cfg, prims, budget)
     t, x, y, yaw, v, steer = timed_trajectory(result.path, prob.wheelbase, cfg)
+    traj = Trajectory(t=t, x=x, y=y, yaw=yaw, v=v, steer=steer, success=result.success, method="hybrid_astar")
+    waited_s, wait_clear = 0.0, None
+    if prob.n_moving and cfg.wait_for_moving_s > 0 and result.success:   # the pedestrians walk meanwhile
+        traj, waited_s, wait_clear = wait_for_moving(case, traj, cfg.wait_for_moving_s, cfg.margin)
     time_s = time.perf_counter() - t_start
     cpu_s = time.process_time() - cpu_start
     path = result.path.merged()
@@ -54,9 +64,10 @@ def plan(case, config: HybridAStarConfig | dict | None = None) -> Trajectory:
         "tight_expansions": result.tight_expansions, "tight_margin": cfg.tight_margin,
         "polygons": len(prob.polygons),
         "moving_obstacles": (f"{prob.n_moving} moving obstacle(s) seen as static boxes at their t = 0 place "
-                             "(static planner)") if prob.n_moving else "none",
+                             "(static planner), then waited for") if prob.n_moving else "none",
+        "waited_s": waited_s, "clear_of_moving": wait_clear,
     }
     if not result.success:
         info["failure"] = result.reason
-    return Trajectory(t=t, x=x, y=y, yaw=yaw, v=v, steer=steer, success=result.success, collision=False,
-                      time_s=time_s, method="hybrid_astar", info=info)
+    traj.time_s, traj.info = time_s, info
+    return traj
