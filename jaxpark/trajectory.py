@@ -22,7 +22,7 @@ import numpy as np
 from jaxpark import geometry
 from jaxpark.cases import Case
 from jaxpark.fileio import atomic_write
-from jaxpark.pedestrians import move_obstacles
+from jaxpark.pedestrians import YIELD_MARGIN, move_obstacles
 
 COLUMNS = ("t", "x", "y", "yaw", "v", "steer")
 #: Rounding allowance (m and rad) of the drivability checks: float32 poses in a 20 m lot.
@@ -223,6 +223,22 @@ def substep_poses(traj: Trajectory, substeps: int = 4):
     return xs, ys, yaws, np.arange(xs.size) / substeps * (dt if dt > 0 else 0.0)
 
 
+def _may_come_near(case: Case, traj: Trajectory, margin: float) -> np.ndarray:
+    """``bool[M]``: the moving obstacles that could come within the yield distance (or
+    ``margin``) of the car at some sample. A pedestrian walks at a constant speed (walls and
+    obstacles only turn it, the car only stops it), so one whose start is farther from the
+    footprint's centre at every time ``t`` than its speed times ``t + dt`` plus both bounding
+    radii and the margins never yields to the car and never meets it."""
+    moving, mask = np.asarray(case.moving, np.float64), np.asarray(case.moving_mask, bool)
+    feet = np.asarray(case.car.footprint(traj.x, traj.y, traj.yaw), np.float64)           # [T, 5]
+    car_radius = np.hypot(0.5 * feet[0, 3] + YIELD_MARGIN, 0.5 * feet[0, 4] + YIELD_MARGIN)
+    own_radius = 0.5 * np.hypot(moving[:, 3], moving[:, 4]) + np.sqrt(2.0) * margin
+    speed = np.hypot(moving[:, 5], moving[:, 6])
+    reach = speed[:, None] * (traj.t[None] - traj.t[0] + traj.dt) + own_radius[:, None] + car_radius + 0.01
+    dist = np.hypot(feet[None, :, 0] - moving[:, None, 0], feet[None, :, 1] - moving[:, None, 1])
+    return mask & np.any(dist <= reach, axis=1)
+
+
 def moving_hits(case: Case, traj: Trajectory, substeps: int = 4, margin: float = 0.0) -> np.ndarray:
     """``bool[S]``: at each pose of :func:`substep_poses`, whether the footprint meets a moving
     obstacle (grown by ``margin`` m on every side) where the simulator's motion law puts it,
@@ -233,6 +249,11 @@ def moving_hits(case: Case, traj: Trajectory, substeps: int = 4, margin: float =
     n, dt = len(traj), traj.dt
     if not bool(np.any(case.moving_mask)) or n < 2 or dt <= 0:
         return np.zeros(xs.size, bool)
+    near = _may_come_near(case, traj, margin)
+    if not near.any():
+        return np.zeros(xs.size, bool)
+    # Pedestrians do not interact, so the ones that never come near move alike without them.
+    case = case.replace(moving=np.asarray(case.moving)[near], moving_mask=np.asarray(case.moving_mask)[near])
     track = moving_obstacle_track(case, n, dt, np.stack([traj.x, traj.y, traj.yaw], axis=1))
     k = np.minimum(np.floor(sample_time / dt).astype(int), n - 1)
     w = (sample_time / dt - k)[:, None, None]

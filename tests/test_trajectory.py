@@ -342,3 +342,29 @@ def test_path_quality_by_closed_form():
     assert summary["success"]["gear_shifts"] == {"median": 3.0, "p95": 3.9, "mean": 3.0}
     assert summary["failure"]["gear_shifts"]["median"] == 30.0
     assert quality_summary([dict(q, strict=True)])["failure"] == {"n": 0, **{k: None for k in q}}
+
+
+def test_moving_hits_leave_out_only_pedestrians_that_cannot_come_near(monkeypatch):
+    """``moving_hits`` skips the pedestrians too far to reach the car at its walking speed; on
+    sampled mixed lots (cars driving straight from their start at a pedestrian or away) that changes
+    nothing against predicting every pedestrian, some are skipped, and some lots have hits."""
+    from jaxpark import trajectory as tr
+
+    cases = [c for c in jaxpark.sample_cases("mixed", 40, seed=3) if bool(np.any(np.asarray(c.moving_mask)))]
+    every = lambda case, traj, margin: np.asarray(case.moving_mask, bool)
+    skipped = hit = 0
+    for i, case in enumerate(cases[:8]):
+        x0, y0, _ = (float(v) for v in np.asarray(case.start))
+        target = np.asarray(case.moving)[int(np.argmax(np.asarray(case.moving_mask)))]
+        yaw0 = math.atan2(target[1] - y0, target[0] - x0) + (math.pi if i % 2 else 0.0)   # or away from it
+        t = np.arange(80) * 0.1
+        s = t * 1.5                                                      # 1.5 m/s for 8 s
+        traj = Trajectory(t=t, x=x0 + s * math.cos(yaw0), y=y0 + s * math.sin(yaw0), yaw=np.full_like(t, yaw0),
+                          v=np.full_like(t, 1.5), steer=np.zeros_like(t))
+        fast = tr.moving_hits(case, traj, margin=0.05)
+        skipped += int(np.asarray(case.moving_mask).sum() - tr._may_come_near(case, traj, 0.05).sum())
+        with monkeypatch.context() as m:
+            m.setattr(tr, "_may_come_near", every)
+            np.testing.assert_array_equal(fast, tr.moving_hits(case, traj, margin=0.05))
+        hit += bool(fast.any())
+    assert skipped > 0 and hit > 0, (skipped, hit)
