@@ -25,8 +25,8 @@ Methods:
   missing is skipped with a warning. ``sac`` is the policy on its own (``finish=none``, even for
   a policy trained with the finish) and ``sac+finish`` (``dqn+finish``, ``ddqn+finish``) the same
   policy with the Reeds-Shepp finish (``finish=reeds_shepp``, :mod:`jaxpark.finish`).
-- ``sac+fallback`` (``dqn+fallback``, ``ddqn+fallback``): the hybrid planner, ``sac+finish`` with
-  Hybrid A* planning the cases it does not park (:func:`jaxpark.planners.dispatch.fallback_planner`;
+- ``sac+fallback`` (``dqn+fallback``, ``ddqn+fallback``): the hybrid planner (``plan``'s
+  ``sac+hybrid_astar``), ``sac+finish`` with Hybrid A* planning the cases it does not park (:func:`jaxpark.planners.dispatch.fallback_planner`;
   Hybrid A* with ``--hybrid-config`` / ``--hybrid-set``). A case's time is the policy's rollout
   plus, where it fell back, the search; ``fallback_cases`` counts those.
 
@@ -405,14 +405,15 @@ def main(argv: Sequence[str] | None = None) -> dict:
     results: dict = {"methods": {}, "machine": info, "skipped": {},
                      "config": {"cases": list(args.cases), "scenarios": scen_order, "n": args.n, "seed": args.seed,
                                 "methods": methods, "policies_dir": args.policies_dir, "batched": args.batched,
-                                "max_steps": args.max_steps, "env_set": list(args.env_set), "command": " ".join(sys.argv)}}
+                                "max_steps": args.max_steps, "env_set": list(args.env_set), "hybrid_config": args.hybrid_config,
+                                "hybrid_set": list(args.hybrid_set), "command": " ".join(sys.argv)}}
     hybrid_cfg = None
     if args.hybrid_config or args.hybrid_set:
         try:
             from jaxpark.planners import hybrid_astar
             hybrid_cfg = hybrid_astar.load_hybrid_astar_config(args.hybrid_config, args.hybrid_set)
         except ImportError:
-            pass               # reported below, where hybrid_astar is skipped
+            pass               # reported below, where hybrid_astar and the +fallback methods are skipped
         except ConfigError as e:
             parser.error(str(e))
     for method in methods:
@@ -433,6 +434,14 @@ def main(argv: Sequence[str] | None = None) -> dict:
                 if args.batched:
                     by_scen[sc]["batched"] = None  # a sequential search: nothing to vmap
         else:
+            if method.endswith(FALLBACK_SUFFIX):
+                try:
+                    from jaxpark.planners import hybrid_astar  # noqa: F401
+                except ImportError as e:
+                    msg = f"its fallback jaxpark.planners.hybrid_astar is not importable ({e})"
+                    warnings.warn(f"skipping {method}: {msg}")
+                    results["skipped"][method] = msg
+                    continue
             base = method.removesuffix(FINISH_SUFFIX).removesuffix(FALLBACK_SUFFIX)   # "sac+finish": sac's policy, with the finish
             with_finish = method != base                                              # "+fallback" has the finish too
             found = {sc: policy_dir_for(base, sc, args.policies_dir, overrides) for sc in scen_order}

@@ -14,9 +14,12 @@ recorded as ``deploy_env``); ``--finish none|reeds_shepp`` turns the
 Reeds-Shepp finish off or on whatever the policy was trained with (default: as trained).
 ``--fallback hybrid_astar`` evaluates the hybrid planner (``jaxpark.planners.dispatch.fallback_planner``):
 every case the policy's rollout does not park (the simulator's strict success) is planned again by
-Hybrid A* (``configs/hybrid_astar.yaml``) and judged by ``check_trajectory``; the JSON adds
-``fallback``, ``fallback_cases``, ``policy_strict_success`` and ``fallback_ms_per_case`` (the mean
-Hybrid A* time of those cases), and each case ``fallback`` and ``policy_strict``.
+Hybrid A* (``--hybrid-config``, default ``configs/hybrid_astar.yaml``), and every trajectory is
+judged by ``check_trajectory`` (``--check`` is implied); the JSON adds ``fallback``,
+``fallback_config``, ``fallback_cases``, ``policy_strict_success``, ``fallback_unparked_rate``
+(fell back, and Hybrid A* neither parked nor collided) and ``fallback_ms_per_case`` (the mean
+Hybrid A* time of those cases), and each case ``fallback``, ``policy_strict`` and, where it fell
+back, ``fallback_s``; ``timeout_rate`` counts the policy's timeouts that did not fall back (none).
 """
 
 from __future__ import annotations
@@ -45,7 +48,9 @@ def _parser():
                         "e.g. --set shield_rays=128; the observation's size cannot change")
     add_finish_argument(p)
     p.add_argument("--fallback", choices=("hybrid_astar",),
-                   help="plan the cases the policy does not park with this planner (the hybrid planner)")
+                   help="plan the cases the policy does not park with this planner (the hybrid planner); implies --check")
+    p.add_argument("--hybrid-config", metavar="YAML",
+                   help="the --fallback's Hybrid A* config (default: configs/hybrid_astar.yaml when present)")
     p.add_argument("--json", default=None, help="write the results here")
     return p
 
@@ -63,7 +68,7 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256,
 
     per_case, timing = [], {"compile_s": 0.0, "run_s": 0.0}
     ec = policy.env_config
-    checked = lambda case, traj: check_trajectory(case, traj, max_speed=ec.max_speed, strict_yaw_deg=ec.strict_yaw_deg,
+    judge = lambda case, traj: check_trajectory(case, traj, max_speed=ec.max_speed, strict_yaw_deg=ec.strict_yaw_deg,
                                                   strict_speed=ec.strict_speed, loose_distance=ec.loose_distance,
                                                   loose_yaw_deg=ec.loose_yaw_deg)
     runs = rollout_cases(policy.env_params(), policy.act, cases, policy.action_repeat, seed, batch, timing)
@@ -73,26 +78,31 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256,
         traj = trajectory_from_rollout(one, ec.dt, policy.method)
         entry.update(path_quality(traj))
         if check:
-            res = checked(case, traj)
+            res = judge(case, traj)
             entry.update(strict=bool(res.ok), loose=bool(res.loose), collision=not res.collision_free or entry["collision"],
                          sim_strict=bool(one["success"]))
         if fallback is not None:
             entry.update(policy_strict=entry["strict"], fallback=not bool(one["success"]))
             if entry["fallback"]:   # the policy did not park: the fallback plans the case
                 again = next(iter(fallback.plan([case])))
-                res = checked(case, again)
+                res = judge(case, again)
                 entry.update(strict=bool(res.ok), loose=bool(res.loose), collision=not res.collision_free,
                              steps=len(again) - 1, fallback_s=float(again.time_s), **path_quality(again))
         per_case.append(entry)
     compile_s, run_s = timing["compile_s"], timing["run_s"]
     n = len(per_case)
     mean = lambda key: float(np.mean([c[key] for c in per_case])) if n else 0.0
-    timeout = float(np.mean([not c["strict"] and not c["collision"] and c["steps"] >= int(ec.max_steps) for c in per_case])) if n else 0.0
+    # A timeout is the policy's running out of max_steps; a fallback's trajectory does not time out.
+    ran_out = lambda c: not c["strict"] and not c["collision"] and not c.get("fallback") and c["steps"] >= int(ec.max_steps)
+    timeout = float(np.mean([ran_out(c) for c in per_case])) if n else 0.0
     extra = {}
     if fallback is not None:
-        fallen = [c["fallback_s"] for c in per_case if c["fallback"]]
-        extra = {"fallback": fallback.method, "fallback_cases": len(fallen), "policy_strict_success": mean("policy_strict"),
-                 "fallback_ms_per_case": round(1000 * float(np.mean(fallen)), 3) if fallen else 0.0}
+        fallback_times = [c["fallback_s"] for c in per_case if c["fallback"]]
+        unparked = [c["fallback"] and not c["strict"] and not c["collision"] for c in per_case]
+        extra = {"fallback": fallback.method, "fallback_config": fallback.config, "fallback_cases": len(fallback_times),
+                 "policy_strict_success": mean("policy_strict"),
+                 "fallback_unparked_rate": float(np.mean(unparked)) if n else 0.0,
+                 "fallback_ms_per_case": round(1000 * float(np.mean(fallback_times)), 3) if fallback_times else 0.0}
     return {"n": n, "strict_success": mean("strict"), "loose_success": mean("loose"), "collision_rate": mean("collision"),
             "timeout_rate": timeout, "mean_steps": mean("steps"), "method": policy.method, "policy": policy.path,
             "checked": bool(check), "compile_s": round(max(compile_s, 0.0), 3),
@@ -142,14 +152,22 @@ def main(argv=None) -> int:
         params = policy.env_params()
         cases = sample_cases(args.scenario, args.episodes, seed=args.seed, car=params.car,
                              lot=(policy.env_config.lot_width, policy.env_config.lot_height))
-        check = args.check
+        check = args.check or bool(args.fallback)   # the fallback's plans are checked: so are the policy's
     if not cases:
         print("error: no cases", file=sys.stderr)
         return 2
+    if args.hybrid_config and not args.fallback:
+        print("error: --hybrid-config is the config of --fallback hybrid_astar", file=sys.stderr)
+        return 2
     fallback = None
     if args.fallback:
+        from jaxpark.config import ConfigError
         from jaxpark.planners.dispatch import hybrid_astar_planner
-        fallback = hybrid_astar_planner()
+        try:
+            fallback = hybrid_astar_planner(args.hybrid_config)
+        except (ConfigError, ValueError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
     result = evaluate(policy, cases, seed=args.seed, check=check, batch=args.batch, fallback=fallback)
     result["source"] = args.cases or f"{args.scenario} x {args.episodes} (seed {args.seed})"
     if getattr(policy, "deploy_env", ()):   # the policy's own deployment overrides, applied before --set

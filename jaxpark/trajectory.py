@@ -223,18 +223,20 @@ def substep_poses(traj: Trajectory, substeps: int = 4):
     return xs, ys, yaws, np.arange(xs.size) / substeps * (dt if dt > 0 else 0.0)
 
 
-def _may_come_near(case: Case, traj: Trajectory, margin: float) -> np.ndarray:
+def _may_come_near(case: Case, traj: Trajectory, margin: float, substeps: int) -> np.ndarray:
     """``bool[M]``: the moving obstacles that could come within the yield distance (or
-    ``margin``) of the car at some sample. A pedestrian walks at a constant speed (walls and
+    ``margin``) of the car at one of its poses (:func:`substep_poses`: the ones checked, the
+    samples it yields to among them). A pedestrian walks at a constant speed (walls and
     obstacles only turn it, the car only stops it), so one whose start is farther from the
-    footprint's centre at every time ``t`` than its speed times ``t + dt`` plus both bounding
-    radii and the margins never yields to the car and never meets it."""
+    footprint's centre at every pose's time ``t`` than its speed times ``t + dt`` plus both
+    bounding radii and the margins never yields to the car and never meets it."""
     moving, mask = np.asarray(case.moving, np.float64), np.asarray(case.moving_mask, bool)
-    feet = np.asarray(case.car.footprint(traj.x, traj.y, traj.yaw), np.float64)           # [T, 5]
+    xs, ys, yaws, sample_time = substep_poses(traj, substeps)   # every pose that is checked or yielded to
+    feet = np.asarray(case.car.footprint(xs, ys, yaws), np.float64)                       # [S, 5]
     car_radius = np.hypot(0.5 * feet[0, 3] + YIELD_MARGIN, 0.5 * feet[0, 4] + YIELD_MARGIN)
     own_radius = 0.5 * np.hypot(moving[:, 3], moving[:, 4]) + np.sqrt(2.0) * margin
     speed = np.hypot(moving[:, 5], moving[:, 6])
-    reach = speed[:, None] * (traj.t[None] - traj.t[0] + traj.dt) + own_radius[:, None] + car_radius + 0.01
+    reach = speed[:, None] * (sample_time[None] + traj.dt) + own_radius[:, None] + car_radius + 0.01
     dist = np.hypot(feet[None, :, 0] - moving[:, None, 0], feet[None, :, 1] - moving[:, None, 1])
     return mask & np.any(dist <= reach, axis=1)
 
@@ -249,7 +251,7 @@ def moving_hits(case: Case, traj: Trajectory, substeps: int = 4, margin: float =
     n, dt = len(traj), traj.dt
     if not bool(np.any(case.moving_mask)) or n < 2 or dt <= 0:
         return np.zeros(xs.size, bool)
-    near = _may_come_near(case, traj, margin)
+    near = _may_come_near(case, traj, margin, substeps)
     if not near.any():
         return np.zeros(xs.size, bool)
     # Pedestrians do not interact, so the ones that never come near move alike without them.

@@ -105,6 +105,9 @@ def test_plan_and_evaluate_fall_back_on_hybrid_astar(tmp_path, stand_in):
         p = planned["cases"][entry["name"]]
         assert entry["fallback"] and not entry["policy_strict"] and entry["strict"]
         assert entry["steps"] == p["samples"] - 1 and entry["gear_shifts"] == p["gear_shifts"]   # the same plan
+    assert evaluated["checked"] and evaluated["timeout_rate"] == 0.0 and evaluated["fallback_unparked_rate"] == 0.0
+    assert evaluated["fallback_config"]["wait_for_moving_s"] == 10.0        # configs/hybrid_astar.yaml
+    assert all(entry["fallback_s"] > 0 for entry in evaluated["per_case"])
     # without --fallback the same policy parks none of them
     assert evaluate.main(["--policy", str(stand_in), "--cases", str(cases_file), "--json", str(tmp_path / "p.json")]) == 0
     alone = json.loads((tmp_path / "p.json").read_text())
@@ -121,3 +124,22 @@ def test_plan_refuses_a_fallback_for_hybrid_astar(tmp_path, capsys):
         plan.main(["--method", "sac", "--policy", "p", "--fallback", "dijkstra", "--cases", str(cases_file),
                    "--out", str(tmp_path / "o")])
     assert e.value.code == 2 and "invalid choice: 'dijkstra'" in capsys.readouterr().err
+
+
+def test_evaluate_fresh_lots_with_a_fallback_checks_every_trajectory(tmp_path, stand_in, capsys):
+    """``--scenario`` with ``--fallback``: every trajectory is checked (``--check`` implied), and
+    each case ends as exactly one of strict, collision, timeout or an unparked fallback."""
+    out = tmp_path / "e.json"
+    assert evaluate.main(["--policy", str(stand_in), "--scenario", "perpendicular", "--episodes", "2",
+                          "--fallback", "hybrid_astar", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert result["checked"] and result["fallback_cases"] == 2 and result["policy_strict_success"] == 0.0
+    assert all("sim_strict" in c and c["fallback"] for c in result["per_case"])
+    shares = result["strict_success"] + result["collision_rate"] + result["timeout_rate"] + result["fallback_unparked_rate"]
+    assert shares == pytest.approx(1.0)
+    # the fallback's config is its own option, refused without it, and a bad one is named
+    assert evaluate.main(["--policy", str(stand_in), "--scenario", "perpendicular", "--hybrid-config", "x.yaml"]) == 2
+    assert "--hybrid-config is the config of --fallback hybrid_astar" in capsys.readouterr().err
+    assert evaluate.main(["--policy", str(stand_in), "--scenario", "perpendicular", "--fallback", "hybrid_astar",
+                          "--hybrid-config", str(tmp_path / "nope.yaml")]) == 2
+    assert "nope.yaml" in capsys.readouterr().err

@@ -351,7 +351,7 @@ def test_moving_hits_leave_out_only_pedestrians_that_cannot_come_near(monkeypatc
     from jaxpark import trajectory as tr
 
     cases = [c for c in jaxpark.sample_cases("mixed", 40, seed=3) if bool(np.any(np.asarray(c.moving_mask)))]
-    every = lambda case, traj, margin: np.asarray(case.moving_mask, bool)
+    every = lambda case, traj, margin, substeps: np.asarray(case.moving_mask, bool)
     skipped = hit = 0
     for i, case in enumerate(cases[:8]):
         x0, y0, _ = (float(v) for v in np.asarray(case.start))
@@ -362,9 +362,36 @@ def test_moving_hits_leave_out_only_pedestrians_that_cannot_come_near(monkeypatc
         traj = Trajectory(t=t, x=x0 + s * math.cos(yaw0), y=y0 + s * math.sin(yaw0), yaw=np.full_like(t, yaw0),
                           v=np.full_like(t, 1.5), steer=np.zeros_like(t))
         fast = tr.moving_hits(case, traj, margin=0.05)
-        skipped += int(np.asarray(case.moving_mask).sum() - tr._may_come_near(case, traj, 0.05).sum())
+        skipped += int(np.asarray(case.moving_mask).sum() - tr._may_come_near(case, traj, 0.05, 4).sum())
         with monkeypatch.context() as m:
             m.setattr(tr, "_may_come_near", every)
             np.testing.assert_array_equal(fast, tr.moving_hits(case, traj, margin=0.05))
         hit += bool(fast.any())
     assert skipped > 0 and hit > 0, (skipped, hit)
+
+
+def test_the_prefilter_keeps_every_box_a_checked_pose_touches():
+    """Standing boxes scattered along a coarsely sampled drive (2.5 s and 6.25 m between
+    samples, farther than the car is long): every box that a footprint of the check's sub-step
+    poses overlaps, or comes within the yield margin of, is kept by the prefilter of
+    ``moving_hits`` (one that measured from the samples alone would drop some)."""
+    from jaxpark import trajectory as tr
+
+    rng = np.random.default_rng(0)
+    t = np.arange(5) * 2.5
+    traj = Trajectory(t=t, x=3.0 + 2.5 * t, y=np.full_like(t, 10.0), yaw=np.zeros_like(t), v=np.full_like(t, 2.5),
+                      steer=np.zeros_like(t))
+    touched = 0
+    for trial in range(20):
+        boxes = [{"x": float(x), "y": float(y), "yaw": 0.0, "length": 0.4, "width": 0.4, "vx": 0.0, "vy": 0.0}
+                 for x, y in zip(rng.uniform(6.5, 16.0, 8), rng.uniform(8.2, 11.8, 8))]
+        case = jaxpark.cases.case_from_json(casekit.case_dict(start={"x": 3.0, "y": 10.0, "yaw": 0.0}, moving=boxes))
+        xs, ys, yaws, _ = tr.substep_poses(traj)
+        feet = np.asarray(case.car.footprint(xs, ys, yaws))
+        grown = feet + np.asarray([0, 0, 0, 2 * YIELD_MARGIN, 2 * YIELD_MARGIN])
+        near = np.any(np.asarray(jaxpark.geometry.boxes_overlap(grown[:, None], np.asarray(case.moving)[None, :, :5])),
+                      axis=0) & np.asarray(case.moving_mask)
+        kept = tr._may_come_near(case, traj, 0.0, 4)
+        assert np.all(kept[near]), (trial, np.flatnonzero(near & ~kept))
+        touched += int(near.sum())
+    assert touched > 50

@@ -28,7 +28,9 @@ def plan(case, config: HybridAStarConfig | dict | None = None) -> Trajectory:
     With moving obstacles in the lot and ``wait_for_moving_s > 0``, a found path is then held at
     its start until the pedestrians predicted along it leave it clear (:mod:`.waiting`;
     ``info["waited_s"]``, and ``info["clear_of_moving"]`` False when no delay up to the limit
-    does).
+    does: ``success`` still says only that the search found a path clear of the static map and
+    of the pedestrians where they stood). The wait is not bounded by ``time_limit_s``: it tries
+    at most ``wait_for_moving_s / 0.5 + 1`` delays, each one prediction along the path.
 
     ``time_s`` is the planning wall time (setup of the 2-D heuristic, search, shot, timing and wait;
     the once-per-process Reeds-Shepp tables are reported separately as ``info["setup_s"]``).
