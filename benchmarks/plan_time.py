@@ -195,7 +195,8 @@ def run_learned(method: str, policy, cases: list[Case], seed: int, batched: bool
     for case, traj in zip(cases, planner.plan(cases)):
         record = judge(case, traj)
         if fallback_config is not None:
-            record.update(fallback=bool(traj.info["fallback"]), first_time_s=traj.info["first_time_s"])
+            record.update(fallback=bool(traj.info["fallback"]), fallback_reason=traj.info["fallback_reason"],
+                          first_time_s=traj.info["first_time_s"])
         records.append(record)
     extra = {"compile_s": planner.compile_s}
     if fallback_config is not None:

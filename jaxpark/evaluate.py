@@ -16,10 +16,14 @@ Reeds-Shepp finish off or on whatever the policy was trained with (default: as t
 every case the policy's rollout does not park (the simulator's strict success) is planned again by
 Hybrid A* (``--hybrid-config``, default ``configs/hybrid_astar.yaml``), and every trajectory is
 judged by ``check_trajectory`` (``--check`` is implied); the JSON adds ``fallback``,
-``fallback_config``, ``fallback_cases``, ``policy_strict_success``, ``fallback_unparked_rate``
-(fell back, and Hybrid A* neither parked nor collided) and ``fallback_ms_per_case`` (the mean
-Hybrid A* time of those cases), and each case ``fallback``, ``policy_strict`` and, where it fell
-back, ``fallback_s``; ``timeout_rate`` counts the policy's timeouts that did not fall back (none).
+``fallback_config``, ``fallback_cases`` (the cases whose trajectory is Hybrid A*'s),
+``fallback_searches`` (where it ran: also where the policy parked with more than
+``dispatch.DITHER_SHIFTS`` gear shifts), ``dithered_cases`` (those of them where Hybrid A*'s plan,
+with fewer shifts, was taken), ``policy_strict_success``, ``fallback_unparked_rate`` (fell back,
+and Hybrid A* neither parked nor collided) and ``fallback_ms_per_case`` (the mean Hybrid A*
+time of its searches), and each case ``fallback``, ``fallback_reason``, ``policy_strict`` and,
+where it ran, ``fallback_s``; ``timeout_rate`` counts the policy's timeouts that did not fall
+back (none).
 """
 
 from __future__ import annotations
@@ -64,6 +68,7 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256,
     import numpy as np
 
     from jaxpark.decisions import rollout_cases, trajectory_from_rollout
+    from jaxpark.planners.dispatch import with_fallback
     from jaxpark.trajectory import check_trajectory, path_quality, quality_summary
 
     per_case, timing = [], {"compile_s": 0.0, "run_s": 0.0}
@@ -81,13 +86,15 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256,
             res = judge(case, traj)
             entry.update(strict=bool(res.ok), loose=bool(res.loose), collision=not res.collision_free or entry["collision"],
                          sim_strict=bool(one["success"]))
-        if fallback is not None:
-            entry.update(policy_strict=entry["strict"], fallback=not bool(one["success"]))
-            if entry["fallback"]:   # the policy did not park: the fallback plans the case
-                again = next(iter(fallback.plan([case])))
-                res = judge(case, again)
+        if fallback is not None:   # the policy did not park, or dithered: the fallback plans the case
+            chosen, why = with_fallback(traj, lambda: next(iter(fallback.plan([case]))))
+            entry.update(policy_strict=entry["strict"], fallback=why in ("failed", "dithered"), fallback_reason=why)
+            if why != "first":
+                entry["fallback_s"] = float(chosen.time_s) - float(traj.time_s)
+            if entry["fallback"]:
+                res = judge(case, chosen)
                 entry.update(strict=bool(res.ok), loose=bool(res.loose), collision=not res.collision_free,
-                             steps=len(again) - 1, fallback_s=float(again.time_s), **path_quality(again))
+                             steps=len(chosen) - 1, **path_quality(chosen))
         per_case.append(entry)
     compile_s, run_s = timing["compile_s"], timing["run_s"]
     n = len(per_case)
@@ -97,9 +104,11 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256,
     timeout = float(np.mean([ran_out(c) for c in per_case])) if n else 0.0
     extra = {}
     if fallback is not None:
-        fallback_times = [c["fallback_s"] for c in per_case if c["fallback"]]
+        fallback_times = [c["fallback_s"] for c in per_case if "fallback_s" in c]
         unparked = [c["fallback"] and not c["strict"] and not c["collision"] for c in per_case]
-        extra = {"fallback": fallback.method, "fallback_config": fallback.config, "fallback_cases": len(fallback_times),
+        extra = {"fallback": fallback.method, "fallback_config": fallback.config,
+                 "fallback_cases": sum(c["fallback"] for c in per_case), "fallback_searches": len(fallback_times),
+                 "dithered_cases": sum(c["fallback_reason"] == "dithered" for c in per_case),
                  "policy_strict_success": mean("policy_strict"),
                  "fallback_unparked_rate": float(np.mean(unparked)) if n else 0.0,
                  "fallback_ms_per_case": round(1000 * float(np.mean(fallback_times)), 3) if fallback_times else 0.0}

@@ -14,24 +14,28 @@ import pytest
 
 import jaxpark
 from jaxpark import evaluate, plan
-from jaxpark.planners.dispatch import Planner, fallback_planner, make_planner
+from jaxpark.planners.dispatch import DITHER_SHIFTS, Planner, fallback_planner, make_planner
 
 import casekit
 
 
-def _traj(case_index: int, success: bool, time_s: float, method: str) -> jaxpark.Trajectory:
-    z = np.zeros(3)
-    return jaxpark.Trajectory(t=np.arange(3) * 0.1, x=z + case_index, y=z, yaw=z, v=z, steer=z, success=success,
-                              time_s=time_s, method=method, info={"who": method})
+def _traj(case_index: int, success: bool, time_s: float, method: str, shifts: int = 0, info=()) -> jaxpark.Trajectory:
+    """A trajectory of case ``case_index`` that reverses ``shifts`` times (0.1 m back and forth)."""
+    x = case_index + 0.1 * (np.arange(shifts + 2) % 2)
+    z = np.zeros_like(x)
+    return jaxpark.Trajectory(t=np.arange(x.size) * 0.1, x=x, y=z, yaw=z, v=z, steer=z, success=success,
+                              time_s=time_s, method=method, info={"who": method, **dict(info)})
 
 
 def _scripted(method: str, outcomes: dict, seen: list, compile_s: float) -> Planner:
-    """A planner whose trajectory for case ``c`` (an int here) has ``success=outcomes[c]``."""
+    """A planner whose trajectory for case ``c`` (an int here) is ``_traj(c, *outcomes[c])``
+    (``outcomes[c]``: ``success`` or ``(success, shifts[, info])``)."""
     def run(planner, cases):
         for c in cases:
             seen.append(c)
             planner.compile_s = compile_s
-            yield _traj(c, outcomes[c], 0.01 * (c + 1), method)
+            o = outcomes[c] if isinstance(outcomes[c], tuple) else (outcomes[c],)
+            yield _traj(c, o[0], 0.01 * (c + 1), method, *o[1:])
     return Planner(method=method, config={"k": method}, run=run)
 
 
@@ -41,12 +45,14 @@ def test_fallback_plans_only_the_cases_the_first_planner_does_not_park():
     second = _scripted("hybrid_astar", {1: True, 3: False}, second_seen, compile_s=0.5)
     hybrid = fallback_planner(first, second)
     assert hybrid.method == "sac+hybrid_astar"
-    assert hybrid.config == {"sac": {"k": "sac"}, "fallback": {"hybrid_astar": {"k": "hybrid_astar"}}}
+    assert hybrid.config == {"sac": {"k": "sac"}, "fallback": {"hybrid_astar": {"k": "hybrid_astar"}},
+                             "dither_shifts": DITHER_SHIFTS}
     out = list(hybrid.plan([0, 1, 2, 3]))
     assert first_seen == [0, 1, 2, 3] and second_seen == [1, 3]      # each failure once, in order
     assert [t.method for t in out] == ["sac", "hybrid_astar", "sac", "hybrid_astar"]
     assert [t.success for t in out] == [True, True, True, False]     # a failed fallback stays failed
     assert [t.info["fallback"] for t in out] == [False, True, False, True]
+    assert [t.info["fallback_reason"] for t in out] == ["first", "failed", "first", "failed"]
     assert [t.x[0] for t in out] == [0, 1, 2, 3]                     # each case's own trajectory
     # time: the first planner's, plus the fallback's where it ran
     assert [t.time_s for t in out] == pytest.approx([0.01, 0.02 + 0.02, 0.03, 0.04 + 0.04])
@@ -54,6 +60,29 @@ def test_fallback_plans_only_the_cases_the_first_planner_does_not_park():
     assert all(t.info["first_method"] == "sac" for t in out)
     assert out[1].info["who"] == "hybrid_astar" and out[0].info["who"] == "sac"
     assert hybrid.compile_s == pytest.approx(2.5)
+
+
+def test_a_plan_that_dithers_into_the_spot_is_planned_again_and_the_steadier_kept():
+    """Parked with more than ``DITHER_SHIFTS`` gear shifts: the fallback plans the case too, and
+    its plan is taken only if it parks, with fewer shifts, clear of the predicted pedestrians."""
+    k = DITHER_SHIFTS
+    first_seen, second_seen = [], []
+    first = _scripted("sac", {0: (True, k), 1: (True, k + 1), 2: (True, k + 4), 3: (True, k + 4), 4: (True, k + 4)},
+                      first_seen, compile_s=0.0)
+    second = _scripted("hybrid_astar", {1: (True, 2), 2: (True, k + 5), 3: (False, 1),
+                                        4: (True, 1, {"clear_of_moving": False})}, second_seen, compile_s=0.0)
+    out = list(fallback_planner(first, second).plan([0, 1, 2, 3, 4]))
+    assert second_seen == [1, 2, 3, 4]                                # case 0 is within the limit
+    assert [t.info["fallback_reason"] for t in out] == ["first", "dithered", "kept", "kept", "kept"]
+    assert [t.method for t in out] == ["sac", "hybrid_astar", "sac", "sac", "sac"]
+    assert [t.info["fallback"] for t in out] == [False, True, False, False, False]
+    assert [jaxpark.trajectory.path_stats(t)[1] for t in out] == [k, 2, k + 4, k + 4, k + 4]
+    # a second planner that ran costs its time, whichever plan is kept
+    assert [t.time_s for t in out] == pytest.approx([0.01, 0.04, 0.06, 0.08, 0.10])
+    # without the rule, only failures fall back
+    second_seen.clear()
+    assert all(t.method == "sac" for t in fallback_planner(first, second, dither_shifts=None).plan([0, 1, 2, 3, 4]))
+    assert second_seen == []
 
 
 def test_make_planner_refuses_a_bad_fallback():

@@ -14,7 +14,9 @@ outcome for every case with the same seed.
 
 A learned method with ``fallback="hybrid_astar"`` is the hybrid planner (:func:`fallback_planner`):
 the policy plans every case, and a case its rollout does not park (the simulator's strict
-success) is planned again by Hybrid A*, whose trajectory is returned, timed as both together.
+success) is planned again by Hybrid A*, whose trajectory is returned, timed as both together;
+one it parks only with more than ``DITHER_SHIFTS`` gear shifts is planned again too, and the
+plan with fewer shifts is kept.
 """
 
 from __future__ import annotations
@@ -98,29 +100,58 @@ def policy_planner(policy, method: str | None = None, seed: int = 0, batch: int 
     return Planner(method=method, config=to_dict(policy.env_config), run=run, policy=policy)
 
 
-def fallback_planner(first: Planner, second: Planner) -> Planner:
+#: A plan of the first planner that parks with more gear shifts than this (it dithered its way
+#: in) is planned by the fallback too, and the one with fewer shifts is kept.
+DITHER_SHIFTS = 6
+
+
+def with_fallback(first_traj: Trajectory, plan_second: Callable[[], Trajectory],
+                  dither_shifts: int | None = DITHER_SHIFTS) -> tuple[Trajectory, str]:
+    """The hybrid planner's choice for one case: ``(trajectory, why)`` from the first planner's
+    trajectory and ``plan_second()`` (the fallback, called only when needed), ``why`` one of
+    ``"first"`` (it parked, within ``dither_shifts`` gear shifts), ``"failed"`` (it did not park:
+    the fallback's plan is taken, whatever it is), ``"dithered"`` (it parked with more shifts and
+    the fallback parked, clear of the predicted moving obstacles, with fewer: the fallback's is
+    taken) or ``"kept"`` (it dithered and the fallback did no better). ``None``: no dither rule.
+    The returned ``time_s`` is that of every planner that ran."""
+    from jaxpark.trajectory import path_stats
+
+    if first_traj.success:
+        shifts = path_stats(first_traj)[1]
+        if dither_shifts is None or shifts <= dither_shifts:
+            return first_traj, "first"
+        again = plan_second()
+        spent = float(first_traj.time_s) + float(again.time_s)
+        better = (again.success and again.info.get("clear_of_moving") is not False
+                  and path_stats(again)[1] < shifts)
+        return dataclasses.replace(again if better else first_traj, time_s=spent), "dithered" if better else "kept"
+    again = plan_second()
+    return dataclasses.replace(again, time_s=float(first_traj.time_s) + float(again.time_s)), "failed"
+
+
+def fallback_planner(first: Planner, second: Planner, dither_shifts: int | None = DITHER_SHIFTS) -> Planner:
     """The hybrid planner: ``first`` plans every case; where its trajectory does not park
     (``Trajectory.success`` False: for a learned policy the simulator's strict success, known
     without planning anything more), ``second`` plans the case from its start and its
-    trajectory is returned instead. A case's ``time_s`` is the time of every planner that ran
-    on it (the fallback runs only after the first has failed); ``info["fallback"]`` says whether
-    the second planned it and ``info["first_time_s"]`` is the first's share. ``compile_s`` is the
-    sum of both one-time costs; the method is ``"FIRST+SECOND"``, e.g. ``sac+hybrid_astar``."""
+    trajectory is returned instead; where it parks with more than ``dither_shifts`` gear shifts,
+    ``second`` plans it too and the one with fewer shifts is returned (:func:`with_fallback`).
+    A case's ``time_s`` is the time of every planner that ran on it; ``info["fallback"]`` says
+    whether the returned trajectory is the second's, ``info["fallback_reason"]`` is
+    :func:`with_fallback`'s ``why`` and ``info["first_time_s"]`` the first's share.
+    ``compile_s`` is the sum of both one-time costs; the method is ``"FIRST+SECOND"``, e.g.
+    ``sac+hybrid_astar``."""
 
     def run(planner: Planner, cases: list[Case]) -> Iterator[Trajectory]:
         for case, traj in zip(cases, first.plan(cases)):
-            shared = {"first_method": first.method, "first_time_s": float(traj.time_s)}
-            if traj.success:
-                out = dataclasses.replace(traj, info={**traj.info, **shared, "fallback": False})
-            else:
-                again = next(iter(second.plan([case])))
-                out = dataclasses.replace(again, time_s=float(traj.time_s) + float(again.time_s),
-                                          info={**again.info, **shared, "fallback": True})
+            out, why = with_fallback(traj, lambda: next(iter(second.plan([case]))), dither_shifts)
+            info = {**out.info, "first_method": first.method, "first_time_s": float(traj.time_s),
+                    "fallback": why in ("failed", "dithered"), "fallback_reason": why}
             planner.compile_s = first.compile_s + second.compile_s
-            yield out
+            yield dataclasses.replace(out, info=info)
 
     return Planner(method=f"{first.method}+{second.method}", run=run, policy=first.policy,
-                   config={first.method: first.config, "fallback": {second.method: second.config}})
+                   config={first.method: first.config, "fallback": {second.method: second.config},
+                           "dither_shifts": dither_shifts})
 
 
 def load_policy(directory: str, overrides: Sequence[str] = ()):
@@ -166,5 +197,6 @@ def make_planner(method: str, policy=None, config=None, overrides: Sequence[str]
     return learned if fallback is None else fallback_planner(learned, hybrid_astar_planner(config))
 
 
-__all__ = ["LEARNED", "METHODS", "FALLBACKS", "Planner", "hybrid_astar_planner", "policy_planner", "fallback_planner",
+__all__ = ["LEARNED", "METHODS", "FALLBACKS", "DITHER_SHIFTS", "Planner", "hybrid_astar_planner", "policy_planner",
+           "with_fallback", "fallback_planner",
            "load_policy", "make_planner"]
