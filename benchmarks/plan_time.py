@@ -157,6 +157,16 @@ def summarize(records: list[dict]) -> dict:
 # ---------------------------------------------------------------------------------------------
 # Methods.
 
+def hybrid_astar_missing() -> str | None:
+    """Why Hybrid A* (the ``hybrid_astar`` rows, and the ``+fallback`` rows' fallback) cannot run,
+    or None when it can."""
+    try:
+        from jaxpark.planners import hybrid_astar  # noqa: F401
+    except ImportError as e:
+        return f"jaxpark.planners.hybrid_astar is not importable ({e})"
+    return None
+
+
 def run_hybrid(cases: list[Case], config) -> tuple[list[dict], dict]:
     planner = hybrid_astar_planner(config)
     records = [judge(case, traj) for case, traj in zip(cases, planner.plan(cases))]
@@ -419,14 +429,12 @@ def main(argv: Sequence[str] | None = None) -> dict:
             parser.error(str(e))
     for method in methods:
         by_scen: dict = {}
+        missing = hybrid_astar_missing() if method == "hybrid_astar" or method.endswith(FALLBACK_SUFFIX) else None
+        if missing:   # Hybrid A* runs this method, or its fallback
+            warnings.warn(f"skipping {method}: {missing}")
+            results["skipped"][method] = missing
+            continue
         if method == "hybrid_astar":
-            try:
-                from jaxpark.planners import hybrid_astar  # noqa: F401
-            except ImportError as e:
-                msg = f"jaxpark.planners.hybrid_astar is not importable ({e})"
-                warnings.warn(f"skipping hybrid_astar: {msg}")
-                results["skipped"][method] = msg
-                continue
             cfg = hybrid_cfg
             for sc in scen_order:
                 log(f"hybrid_astar / {sc}: {len(groups[sc])} cases")
@@ -435,14 +443,6 @@ def main(argv: Sequence[str] | None = None) -> dict:
                 if args.batched:
                     by_scen[sc]["batched"] = None  # a sequential search: nothing to vmap
         else:
-            if method.endswith(FALLBACK_SUFFIX):
-                try:
-                    from jaxpark.planners import hybrid_astar  # noqa: F401
-                except ImportError as e:
-                    msg = f"its fallback jaxpark.planners.hybrid_astar is not importable ({e})"
-                    warnings.warn(f"skipping {method}: {msg}")
-                    results["skipped"][method] = msg
-                    continue
             base = method.removesuffix(FINISH_SUFFIX).removesuffix(FALLBACK_SUFFIX)   # "sac+finish": sac's policy, with the finish
             with_finish = method != base                                              # "+fallback" has the finish too
             found = {sc: policy_dir_for(base, sc, args.policies_dir, overrides) for sc in scen_order}

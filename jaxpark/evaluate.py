@@ -132,11 +132,16 @@ def describe_quality(summary: dict) -> str:
     return "path quality, median / p95: " + "; ".join(parts)
 
 
+def _fail(message) -> int:
+    """Prints ``error: MESSAGE`` on stderr; the exit status of a usage or input error."""
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     if args.batch < 1:
-        print(f"error: --batch must be >= 1, got {args.batch}", file=sys.stderr)
-        return 2
+        return _fail(f"--batch must be >= 1, got {args.batch}")
     from jaxpark.cases import CaseError, load_cases
     from jaxpark.policies import load_policy
     from jaxpark.scenarios import sample_cases
@@ -145,29 +150,24 @@ def main(argv=None) -> int:
         overrides = list(args.set) + finish_overrides(args.finish)
         policy = load_policy(args.policy).with_env(overrides)     # validates the overridden env too
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return _fail(e)
     if args.cases:
         try:
             cases = load_cases(args.cases)
         except (CaseError, OSError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
+            return _fail(e)
         check = True
     else:
         if args.episodes < 1:
-            print("error: --episodes must be >= 1", file=sys.stderr)
-            return 2
+            return _fail("--episodes must be >= 1")
         params = policy.env_params()
         cases = sample_cases(args.scenario, args.episodes, seed=args.seed, car=params.car,
                              lot=(policy.env_config.lot_width, policy.env_config.lot_height))
         check = args.check or bool(args.fallback)   # the fallback's plans are checked: so are the policy's
     if not cases:
-        print("error: no cases", file=sys.stderr)
-        return 2
+        return _fail("no cases")
     if args.hybrid_config and not args.fallback:
-        print("error: --hybrid-config is the config of --fallback hybrid_astar", file=sys.stderr)
-        return 2
+        return _fail("--hybrid-config is the config of --fallback hybrid_astar")
     fallback = None
     if args.fallback:
         from jaxpark.config import ConfigError
@@ -175,8 +175,7 @@ def main(argv=None) -> int:
         try:
             fallback = hybrid_astar_planner(args.hybrid_config)
         except (ConfigError, ValueError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
+            return _fail(e)
     result = evaluate(policy, cases, seed=args.seed, check=check, batch=args.batch, fallback=fallback)
     result["source"] = args.cases or f"{args.scenario} x {args.episodes} (seed {args.seed})"
     if getattr(policy, "deploy_env", ()):   # the policy's own deployment overrides, applied before --set
