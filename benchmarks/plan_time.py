@@ -194,22 +194,22 @@ def load_learned(policy_dir: str, method: str, max_steps: int | None, finish: bo
 
 
 def run_learned(method: str, policy, cases: list[Case], seed: int, batched: bool,
-                fallback_config=None) -> tuple[list[dict], dict]:
+                fallback=None) -> tuple[list[dict], dict]:
     """Times ``policy`` on each case on its own (after one compiling call, ``compile_s``),
     through the planner interface every command uses (:mod:`jaxpark.planners.dispatch`); with
-    ``fallback_config`` (a Hybrid A* config, or True for its defaults) as the hybrid planner."""
+    ``fallback`` (a Hybrid A* ``Planner``) as the hybrid planner."""
     planner = policy_planner(policy, method, seed)
-    if fallback_config is not None:
-        planner = fallback_planner(planner, hybrid_astar_planner(None if fallback_config is True else fallback_config))
+    if fallback is not None:
+        planner = fallback_planner(planner, fallback)
     records = []
     for case, traj in zip(cases, planner.plan(cases)):
         record = judge(case, traj)
-        if fallback_config is not None:
+        if fallback is not None:
             record.update(fallback=bool(traj.info["fallback"]), fallback_reason=traj.info["fallback_reason"],
                           first_time_s=traj.info["first_time_s"])
         records.append(record)
     extra = {"compile_s": planner.compile_s}
-    if fallback_config is not None:
+    if fallback is not None:
         extra["fallback_cases"] = sum(r["fallback"] for r in records)
     if batched:
         extra["batched"] = run_batched(policy, cases, seed)
@@ -435,10 +435,9 @@ def main(argv: Sequence[str] | None = None) -> dict:
             results["skipped"][method] = missing
             continue
         if method == "hybrid_astar":
-            cfg = hybrid_cfg
             for sc in scen_order:
                 log(f"hybrid_astar / {sc}: {len(groups[sc])} cases")
-                records, extra = run_hybrid(groups[sc], cfg)
+                records, extra = run_hybrid(groups[sc], hybrid_cfg)
                 by_scen[sc] = {**summarize(records), **extra, "per_case": records}
                 if args.batched:
                     by_scen[sc]["batched"] = None  # a sequential search: nothing to vmap
@@ -470,7 +469,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
                         results["skipped"][f"{method}/{sc}"] = f"cannot load {policy_dir}: {e}"
                         continue
                 log(f"{method} / {sc}: {len(groups[sc])} cases, policy {policy_dir}")
-                fallback = (hybrid_cfg or True) if method.endswith(FALLBACK_SUFFIX) else None
+                fallback = hybrid_astar_planner(hybrid_cfg) if method.endswith(FALLBACK_SUFFIX) else None
                 records, extra = run_learned(method, loaded[policy_dir], groups[sc], args.seed,
                                              args.batched and fallback is None, fallback)
                 by_scen[sc] = {**summarize(records), **extra, "policy": policy_dir, "per_case": records}

@@ -223,22 +223,41 @@ def substep_poses(traj: Trajectory, substeps: int = 4):
     return xs, ys, yaws, np.arange(xs.size) / substeps * (dt if dt > 0 else 0.0)
 
 
-def _may_come_near(case: Case, traj: Trajectory, margin: float, substeps: int) -> np.ndarray:
+def _may_come_near(case: Case, feet: np.ndarray, pose_time: np.ndarray, dt: float, margin: float) -> np.ndarray:
     """``bool[M]``: the moving obstacles that could come within the yield distance (or
-    ``margin``) of the car at one of its poses (:func:`substep_poses`: the ones checked, the
-    samples it yields to among them). A pedestrian walks at a constant speed (walls and
-    obstacles only turn it, the car only stops it), so one whose start is farther from the
-    footprint's centre at every pose's time ``t`` than its speed times ``t + dt`` plus both
-    bounding radii and the margins never yields to the car and never meets it."""
+    ``margin``) of the car's footprints ``feet`` ``[S, 5]`` at times ``pose_time`` ``[S]`` (every
+    pose that is checked, the samples it yields to among them). A pedestrian walks at a
+    constant speed (walls and obstacles only turn it, the car only stops it), so one whose start
+    is farther from the footprint's centre at every pose's time ``t`` than its speed times
+    ``t + dt`` plus both bounding radii and the margins never yields to the car and never meets it."""
     moving, mask = np.asarray(case.moving, np.float64), np.asarray(case.moving_mask, bool)
-    xs, ys, yaws, sample_time = substep_poses(traj, substeps)   # every pose that is checked or yielded to
-    feet = np.asarray(case.car.footprint(xs, ys, yaws), np.float64)                       # [S, 5]
+    feet = np.asarray(feet, np.float64)
     car_radius = np.hypot(0.5 * feet[0, 3] + YIELD_MARGIN, 0.5 * feet[0, 4] + YIELD_MARGIN)
     own_radius = 0.5 * np.hypot(moving[:, 3], moving[:, 4]) + np.sqrt(2.0) * margin
     speed = np.hypot(moving[:, 5], moving[:, 6])
-    reach = speed[:, None] * (sample_time[None] + traj.dt) + own_radius[:, None] + car_radius + 0.01
+    reach = speed[:, None] * (pose_time[None] + dt) + own_radius[:, None] + car_radius + 0.01
     dist = np.hypot(feet[None, :, 0] - moving[:, None, 0], feet[None, :, 1] - moving[:, None, 1])
     return mask & np.any(dist <= reach, axis=1)
+
+
+def _moving_hits_at(case: Case, traj: Trajectory, feet: np.ndarray, pose_time: np.ndarray, substeps: int,
+                    margin: float) -> np.ndarray:
+    """:func:`moving_hits` for a NumPy ``case`` whose footprints at the :func:`substep_poses`
+    (``feet`` ``[S, 5]`` at ``pose_time``) are already known."""
+    n, dt = len(traj), traj.dt
+    if not bool(np.any(case.moving_mask)) or n < 2 or dt <= 0:
+        return np.zeros(len(feet), bool)
+    near = _may_come_near(case, feet, pose_time, dt, margin)
+    if not near.any():
+        return np.zeros(len(feet), bool)
+    # Pedestrians do not interact, so the ones that never come near move alike without them.
+    case = case.replace(moving=np.asarray(case.moving)[near], moving_mask=np.asarray(case.moving_mask)[near])
+    track = moving_obstacle_track(case, n, dt, np.stack([traj.x, traj.y, traj.yaw], axis=1))
+    k = np.minimum(np.floor(pose_time / dt).astype(int), n - 1)
+    w = (pose_time / dt - k)[:, None, None]
+    boxes = (track[k] * (1 - w) + track[np.minimum(k + 1, n - 1)] * w)[..., :5]
+    boxes = boxes + np.asarray([0.0, 0.0, 0.0, 2.0 * margin, 2.0 * margin], np.float32)
+    return np.asarray(np.any(geometry.boxes_overlap(feet[:, None], boxes) & case.moving_mask, axis=1))
 
 
 def moving_hits(case: Case, traj: Trajectory, substeps: int = 4, margin: float = 0.0) -> np.ndarray:
@@ -247,22 +266,8 @@ def moving_hits(case: Case, traj: Trajectory, substeps: int = 4, margin: float =
     yielding to this trajectory's car (:func:`moving_obstacle_track`, interpolated between
     samples). All False without moving obstacles."""
     case = jax.device_get(case)
-    xs, ys, yaws, sample_time = substep_poses(traj, substeps)
-    n, dt = len(traj), traj.dt
-    if not bool(np.any(case.moving_mask)) or n < 2 or dt <= 0:
-        return np.zeros(xs.size, bool)
-    near = _may_come_near(case, traj, margin, substeps)
-    if not near.any():
-        return np.zeros(xs.size, bool)
-    # Pedestrians do not interact, so the ones that never come near move alike without them.
-    case = case.replace(moving=np.asarray(case.moving)[near], moving_mask=np.asarray(case.moving_mask)[near])
-    track = moving_obstacle_track(case, n, dt, np.stack([traj.x, traj.y, traj.yaw], axis=1))
-    k = np.minimum(np.floor(sample_time / dt).astype(int), n - 1)
-    w = (sample_time / dt - k)[:, None, None]
-    boxes = (track[k] * (1 - w) + track[np.minimum(k + 1, n - 1)] * w)[..., :5]
-    boxes = boxes + np.asarray([0.0, 0.0, 0.0, 2.0 * margin, 2.0 * margin], np.float32)
-    feet = case.car.footprint(xs, ys, yaws)
-    return np.asarray(np.any(geometry.boxes_overlap(feet[:, None], boxes) & case.moving_mask, axis=1))
+    xs, ys, yaws, pose_time = substep_poses(traj, substeps)
+    return _moving_hits_at(case, traj, case.car.footprint(xs, ys, yaws), pose_time, substeps, margin)
 
 
 def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed: float = 2.5,
@@ -327,7 +332,7 @@ def check_trajectory(case: Case, traj: Trajectory, substeps: int = 4, max_speed:
     static = np.asarray(geometry.overlaps_static(feet, *case.static_obstacles()))
     hits = wall | static
     if bool(np.any(case.moving_mask)) and dt > 0:
-        hits = hits | moving_hits(case, traj, substeps)
+        hits = hits | _moving_hits_at(case, traj, feet, sample_time, substeps, 0.0)
     if hits.any():
         first = int(np.argmax(hits))
         what = "a wall" if wall[first] else ("a static obstacle" if static[first] else "a moving obstacle")

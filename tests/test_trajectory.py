@@ -351,7 +351,7 @@ def test_moving_hits_leave_out_only_pedestrians_that_cannot_come_near(monkeypatc
     from jaxpark import trajectory as tr
 
     cases = [c for c in jaxpark.sample_cases("mixed", 40, seed=3) if bool(np.any(np.asarray(c.moving_mask)))]
-    every = lambda case, traj, margin, substeps: np.asarray(case.moving_mask, bool)
+    every = lambda case, feet, pose_time, dt, margin: np.asarray(case.moving_mask, bool)
     skipped = hit = 0
     for i, case in enumerate(cases[:8]):
         x0, y0, _ = (float(v) for v in np.asarray(case.start))
@@ -362,7 +362,9 @@ def test_moving_hits_leave_out_only_pedestrians_that_cannot_come_near(monkeypatc
         traj = Trajectory(t=t, x=x0 + s * math.cos(yaw0), y=y0 + s * math.sin(yaw0), yaw=np.full_like(t, yaw0),
                           v=np.full_like(t, 1.5), steer=np.zeros_like(t))
         fast = tr.moving_hits(case, traj, margin=0.05)
-        skipped += int(np.asarray(case.moving_mask).sum() - tr._may_come_near(case, traj, 0.05, 4).sum())
+        xs, ys, yaws, pose_time = tr.substep_poses(traj)
+        near = tr._may_come_near(case, case.car.footprint(xs, ys, yaws), pose_time, traj.dt, 0.05)
+        skipped += int(np.asarray(case.moving_mask).sum() - near.sum())
         with monkeypatch.context() as m:
             m.setattr(tr, "_may_come_near", every)
             np.testing.assert_array_equal(fast, tr.moving_hits(case, traj, margin=0.05))
@@ -386,12 +388,12 @@ def test_the_prefilter_keeps_every_box_a_checked_pose_touches():
         boxes = [{"x": float(x), "y": float(y), "yaw": 0.0, "length": 0.4, "width": 0.4, "vx": 0.0, "vy": 0.0}
                  for x, y in zip(rng.uniform(6.5, 16.0, 8), rng.uniform(8.2, 11.8, 8))]
         case = jaxpark.cases.case_from_json(casekit.case_dict(start={"x": 3.0, "y": 10.0, "yaw": 0.0}, moving=boxes))
-        xs, ys, yaws, _ = tr.substep_poses(traj)
+        xs, ys, yaws, pose_time = tr.substep_poses(traj)
         feet = np.asarray(case.car.footprint(xs, ys, yaws))
         grown = feet + np.asarray([0, 0, 0, 2 * YIELD_MARGIN, 2 * YIELD_MARGIN])
         near = np.any(np.asarray(jaxpark.geometry.boxes_overlap(grown[:, None], np.asarray(case.moving)[None, :, :5])),
                       axis=0) & np.asarray(case.moving_mask)
-        kept = tr._may_come_near(case, traj, 0.0, 4)
+        kept = tr._may_come_near(case, feet, pose_time, traj.dt, 0.0)
         assert np.all(kept[near]), (trial, np.flatnonzero(near & ~kept))
         touched += int(near.sum())
     assert touched > 50

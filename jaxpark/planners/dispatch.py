@@ -116,17 +116,15 @@ def with_fallback(first_traj: Trajectory, plan_second: Callable[[], Trajectory],
     The returned ``time_s`` is that of every planner that ran."""
     from jaxpark.trajectory import path_stats
 
-    if first_traj.success:
-        shifts = path_stats(first_traj)[1]
-        if dither_shifts is None or shifts <= dither_shifts:
-            return first_traj, "first"
-        again = plan_second()
-        spent = float(first_traj.time_s) + float(again.time_s)
-        better = (again.success and again.info.get("clear_of_moving") is not False
-                  and path_stats(again)[1] < shifts)
-        return dataclasses.replace(again if better else first_traj, time_s=spent), "dithered" if better else "kept"
+    shifts = path_stats(first_traj)[1]
+    if first_traj.success and (dither_shifts is None or shifts <= dither_shifts):
+        return first_traj, "first"
     again = plan_second()
-    return dataclasses.replace(again, time_s=float(first_traj.time_s) + float(again.time_s)), "failed"
+    spent = dict(time_s=float(first_traj.time_s) + float(again.time_s))
+    if not first_traj.success:
+        return dataclasses.replace(again, **spent), "failed"
+    better = again.success and again.info.get("clear_of_moving") is not False and path_stats(again)[1] < shifts
+    return dataclasses.replace(again if better else first_traj, **spent), "dithered" if better else "kept"
 
 
 def fallback_planner(first: Planner, second: Planner, dither_shifts: int | None = DITHER_SHIFTS) -> Planner:

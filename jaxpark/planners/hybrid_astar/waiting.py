@@ -13,6 +13,8 @@ first delay whose path meets no one is taken, else the plan is returned as it wa
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 #: s between the start delays tried.
@@ -21,8 +23,6 @@ WAIT_STEP_S = 0.5
 
 def delayed(traj, delay_steps: int):
     """``traj`` with ``delay_steps`` samples of standing still at its start pose prepended."""
-    import dataclasses
-
     if delay_steps <= 0:
         return traj
     hold = lambda a, value=None: np.concatenate([np.full(delay_steps, a[0] if value is None else value), a])
