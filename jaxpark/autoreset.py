@@ -57,7 +57,7 @@ def autoreset_step(params: EnvParams, state: State, action, repeat: int = 1, res
     into the next state's key, the draw's key and the observation's key."""
     key, k_lot, k_obs = jax.random.split(state.key, 3)
     draw = reset_fn(k_lot, params, state.case.capacity)
-    fresh = first_state(params, draw.case, key, draw.speed, draw.steer, route_needed=state.done)
+    fresh = first_state(params, draw.case, key, draw.speed, draw.steer)
     running = drive(params, state, action, repeat).replace(key=key)
     chosen = jax.tree_util.tree_map(lambda a, b: jnp.where(state.done, a, b), fresh, running)
     return observe_state(params, chosen, k_obs), draw.tag & state.done

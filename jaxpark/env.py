@@ -1,7 +1,6 @@
 """The parking environment: pure ``reset`` / ``step`` over :class:`State`, and a thin ``Env`` wrapper.
 
-Observation (``f32[obs_dim]``, ``obs_dim = 9 + n_rays + grid_size**2 + 5 * track_moving + 3 * (route_cell > 0)``),
-in this order:
+Observation (``f32[obs_dim]``, ``obs_dim = 9 + n_rays + grid_size**2 + 5 * track_moving``), in this order:
 
 ====================  =========================================================================
 slice                 content
@@ -18,9 +17,6 @@ slice                 content
                       centre relative to the footprint centre in the car frame, / 10 m; ground
                       velocity in the car frame, / ``max_speed``; 1 when the row holds an
                       obstacle within ``lidar_range``, else the row is all 0
-``[-3:]``             with a route map (``route_cell > 0``, :mod:`jaxpark.route`): its distance
-                      from the footprint centre to the spot / 10 m (capped at 30 m), and the unit
-                      direction in which it falls, in the car frame
 ====================  =========================================================================
 
 Action: ``f32[2]`` in [-1, 1]: ``(steer, throttle)``; see :mod:`jaxpark.vehicle`. NaN components
@@ -30,15 +26,12 @@ Reward (weights in :class:`RewardConfig`)::
 
     - w_distance * dist - w_heading * |yaw error| - w_collision * collision - w_time
     + w_progress * (dist_before - dist) + w_heading_progress * (|err_before| - |err|)
-    + w_rs_progress * (rs_before - rs) + w_route_progress * (route_before - route)
-    + w_success * strict_success
+    + w_rs_progress * (rs_before - rs) + w_success * strict_success
 
 ``rs`` (``info["rs_dist"]``, m) is the length of the shortest Reeds-Shepp path from the rear axle
 to its parked pose (the car centred in the spot, on the spot's heading), obstacles ignored: the
 distance a car that drives both ways and turns no tighter than its minimum radius still has to
-go. It is computed only when ``w_rs_progress`` or ``w_route_progress`` is not 0 (else
-``rs_dist`` reads 0). ``route`` (``info["route_dist"]``, m; 0 without a route map) is
-``max(rs, the route map's distance)``: the obstacles counted too, as in Hybrid A*'s heuristic.
+go. It is computed only when ``w_rs_progress`` is not 0 (else ``rs_dist`` reads 0).
 
 Termination: ``terminated`` on strict success or collision, ``truncated`` when ``steps`` reaches
 ``max_steps``; ``done = terminated | truncated``. This module is the core: :func:`reset_env` and
@@ -84,7 +77,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxpark import geometry, route, scenarios, sensors
+from jaxpark import geometry, scenarios, sensors
 from jaxpark.pedestrians import move_obstacles
 from jaxpark.cases import Case, pad_case
 from jaxpark.finish import FINISHES, control_steps
@@ -95,8 +88,6 @@ from jaxpark.vehicle import Car, VehicleState, bicycle_step, car_preset, sanitiz
 OBS_HEAD = 9
 #: Numbers per tracked moving obstacle in the observation (see ``EnvConfig.track_moving``).
 TRACK_FIELDS = 5
-#: Numbers of the route map in the observation (see ``EnvConfig.route_cell``).
-ROUTE_FIELDS = 3
 LIDAR_REDUCTIONS = ("subsample", "min")
 
 
@@ -113,7 +104,6 @@ class RewardConfig:
     success: float = 10.0        # on the step that parks strictly
     shield: float = 0.0          # per decision the safety shield brakes (EnvConfig.shield)
     rs_progress: float = 0.0     # per metre of Reeds-Shepp distance to the parked pose gained
-    route_progress: float = 0.0  # per metre of max(Reeds-Shepp, route map) distance gained (EnvConfig.route_cell)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,7 +138,6 @@ class EnvConfig:
     grid_size: int = 16                  # cells per side of the ego occupancy grid (1: a single cell)
     grid_cell: float = 1.0               # m
     track_moving: int = 0                # observe the K nearest moving obstacles' positions and velocities
-    route_cell: float = 0.0              # m, > 0: the route map (jaxpark.route) on cells this size, observed
     # The LiDAR safety shield (jaxpark.shield; reward.shield charges for it).
     shield: bool = False                 # brake (or substitute) before a predicted hit
     shield_margin: float = 0.03          # m, clearance the shield keeps to LiDAR returns
@@ -181,7 +170,6 @@ class RewardWeights:
     success: jnp.ndarray
     shield: jnp.ndarray
     rs_progress: jnp.ndarray
-    route_progress: jnp.ndarray
 
 
 @struct.dataclass
@@ -221,8 +209,6 @@ class EnvParams:
     lidar_reduce: str = struct.field(pytree_node=False, default="subsample")
     rs_shaping: bool = struct.field(pytree_node=False, default=False)  # reward.rs_progress != 0
     track_moving: int = struct.field(pytree_node=False, default=0)
-    route_cell: float = struct.field(pytree_node=False, default=0.0)    # m, 0: no route map
-    route_shape: tuple = struct.field(pytree_node=False, default=(0, 0))  # its (nx, ny) cells
     finish: bool = struct.field(pytree_node=False, default=False)       # the Reeds-Shepp finish is on
     finish_reach: float = struct.field(pytree_node=False, default=8.0)  # m
     finish_candidates: int = struct.field(pytree_node=False, default=3)
@@ -232,8 +218,7 @@ class EnvParams:
 
     @property
     def obs_dim(self) -> int:
-        return (OBS_HEAD + self.n_rays + self.grid_size ** 2 + TRACK_FIELDS * self.track_moving
-                + ROUTE_FIELDS * (self.route_cell > 0))
+        return OBS_HEAD + self.n_rays + self.grid_size ** 2 + TRACK_FIELDS * self.track_moving
 
 
 def make_params(config: EnvConfig) -> EnvParams:
@@ -245,10 +230,6 @@ def make_params(config: EnvConfig) -> EnvParams:
     for key, value in checks.items():
         if not (math.isfinite(value) and value > 0):
             raise ValueError(f"env config {key} must be a positive number, got {value}")
-    if not (math.isfinite(config.route_cell) and 0 <= config.route_cell <= 5):
-        raise ValueError(f"env config route_cell must be in [0, 5] m (0: no route map), got {config.route_cell}")
-    if config.reward.route_progress != 0.0 and not config.route_cell:
-        raise ValueError("env config reward.route_progress needs route_cell > 0 (the route map it measures)")
     if config.track_moving < 0:
         raise ValueError(f"env config track_moving must be >= 0, got {config.track_moving}")
     for key in ("max_steps", "n_rays", "grid_size"):
@@ -304,10 +285,8 @@ def make_params(config: EnvConfig) -> EnvParams:
         max_obstacles=max(config.max_obstacles, own_static), max_moving=max(config.max_moving, own_moving),
         max_polygons=own_polygons, max_vertices=own_vertices,
         shield=bool(config.shield), scan_rays=scan_rays, shield_scan=shield_scan,
-        lidar_reduce=config.lidar_reduce,
-        rs_shaping=config.reward.rs_progress != 0.0 or config.reward.route_progress != 0.0,
-        track_moving=config.track_moving, route_cell=float(config.route_cell),
-        route_shape=route.grid_shape(config.lot_width, config.lot_height, config.route_cell) if config.route_cell else (0, 0), shield_substitute=config.shield_substitute,
+        lidar_reduce=config.lidar_reduce, rs_shaping=config.reward.rs_progress != 0.0,
+        track_moving=config.track_moving, shield_substitute=config.shield_substitute,
         shield_map=bool(config.shield_map),
         finish=config.finish != "none", finish_reach=float(config.finish_reach),
         finish_candidates=config.finish_candidates, finish_detour=float(config.finish_detour),
@@ -341,8 +320,7 @@ class State:
     ``box_trig`` (``f32[2, N + M]``) caches the cos and sin of the headings of ``case.obstacles``
     then ``moving`` (:func:`box_trig`; a pedestrian keeps its heading), so that the sensors, the
     collision test and the pedestrians do not recompute them on every step; None: computed where
-    needed (the same numbers). ``route`` (``f32[nx, ny]``) is the lot's route map
-    (:func:`jaxpark.route.route_field`) when ``EnvConfig.route_cell`` is on, else None.
+    needed (the same numbers).
     """
 
     vehicle: VehicleState
@@ -354,7 +332,6 @@ class State:
     key: jnp.ndarray
     info: dict[str, Any]
     box_trig: jnp.ndarray | None = None
-    route: jnp.ndarray | None = None
 
 
 def box_trig(case: Case, moving=None):
@@ -387,36 +364,6 @@ def reeds_shepp_to_spot(params: EnvParams, car: Car, vehicle: VehicleState, spot
     return shortest_length_jax(jnp.stack([vehicle.x, vehicle.y, vehicle.yaw]), jnp.stack([tx, ty, spot[2]]), radius)
 
 
-def route_map(params: EnvParams, case: Case, needed=True):
-    """The lot's route map ``f32[nx, ny]`` (:func:`jaxpark.route.route_field`), None without
-    one; ``needed`` False skips its relaxation (for a state that is then not used)."""
-    if not params.route_cell:
-        return None
-    return route.route_field(case, params.route_shape, params.route_cell, needed)
-
-
-def route_to_spot(params: EnvParams, field, car: Car, vehicle: VehicleState, rs):
-    """m: ``max(rs, route map distance of the footprint centre)``, ``rs`` (the Reeds-Shepp
-    length) where the map does not reach; 0 without a route map (what ``reward.route_progress``
-    measures)."""
-    if field is None:
-        return jnp.zeros((), jnp.float32)
-    foot = car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
-    d = route.route_distance(field, params.route_cell, foot[0], foot[1])
-    return jnp.where(jnp.isfinite(d), jnp.maximum(d, rs), rs).astype(jnp.float32)
-
-
-def observe_route(params: EnvParams, field, vehicle: VehicleState, car: Car):
-    """``f32[3]``: the route map at the footprint centre: its distance / 10 m (capped at 30 m,
-    30 where the map does not reach) and the unit direction in which it falls, in the car frame."""
-    foot = car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
-    d = route.route_distance(field, params.route_cell, foot[0], foot[1])
-    gx, gy = route.route_direction(field, params.route_cell, foot[0], foot[1])
-    c, s = jnp.cos(vehicle.yaw), jnp.sin(vehicle.yaw)
-    d = jnp.where(jnp.isfinite(d), jnp.minimum(d, 30.0), 30.0)
-    return jnp.stack([d / 10.0, gx * c + gy * s, -gx * s + gy * c]).astype(jnp.float32)
-
-
 def in_collision(car: Car, vehicle: VehicleState, case: Case, moving, trig=None):
     """True when the footprint leaves the lot or overlaps a static box or polygon or a moving box
     (``trig``: optional :func:`box_trig` of the boxes)."""
@@ -428,11 +375,10 @@ def in_collision(car: Car, vehicle: VehicleState, case: Case, moving, trig=None)
     return hit
 
 
-def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key, trig=None, route_field=None):
+def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key, trig=None):
     """The observation vector (see the module docstring) and the LiDAR ranges in metres,
     ``f32[params.scan_rays]`` (the observation keeps ``n_rays`` of them, evenly spaced);
-    ``trig``: optional :func:`box_trig` of the boxes; ``route_field``: the lot's route map
-    (:func:`route_map`), needed when ``params.route_cell`` is on."""
+    ``trig``: optional :func:`box_trig` of the boxes."""
     car, spot = case.car, case.spot
     foot = car.footprint(vehicle.x, vehicle.y, vehicle.yaw)
     boxes = jnp.concatenate([case.obstacles, moving[:, :5]])
@@ -452,9 +398,6 @@ def observe(params: EnvParams, vehicle: VehicleState, case: Case, moving, key, t
     parts = [head, seen / params.lidar_range, grid.reshape(-1)]
     if params.track_moving:
         parts.append(observe_moving(params, vehicle, case, moving, params.track_moving).reshape(-1))
-    if params.route_cell:
-        field = route_map(params, case) if route_field is None else route_field
-        parts.append(observe_route(params, field, vehicle, car))
     return jnp.concatenate(parts), ranges
 
 
@@ -494,31 +437,28 @@ def reduce_scan(ranges, n_rays: int, how: str = "subsample"):
     return jnp.roll(ranges, k // 2, axis=-1).reshape(*ranges.shape[:-1], n_rays, k).min(axis=-1)
 
 
-def first_state(params: EnvParams, case: Case, key, speed=0.0, steer=0.0, route_needed=True) -> State:
+def first_state(params: EnvParams, case: Case, key, speed=0.0, steer=0.0) -> State:
     """The state at the start of ``case`` (rear axle at ``case.start``, signed ``speed`` m/s,
     ``steer`` rad), not done, reward 0, ``key`` its own; ``obs`` not yet filled in
-    (:func:`observe_state`). ``route_needed`` False (traced is fine): the route map is not
-    relaxed, for a state that is built but not used (the auto-reset's)."""
+    (:func:`observe_state`)."""
     x, y, yaw = case.start[0], case.start[1], case.start[2]
     zero = jnp.zeros((), jnp.float32)
     vehicle = VehicleState(x=x, y=y, yaw=yaw, v=zero + speed, steer=zero + steer)
     dist, yaw_error, _ = parking_errors(case.car, vehicle, case.spot)
-    field = route_map(params, case, route_needed)
-    rs = reeds_shepp_to_spot(params, case.car, vehicle, case.spot)
     false = jnp.zeros((), bool)
     info = {"success": false, "loose_success": false, "collision": false, "terminated": false,
             "truncated": false, "steps": jnp.zeros((), jnp.int32),
             "lidar": jnp.zeros((params.scan_rays,), jnp.float32), "nan_actions": jnp.zeros((), jnp.int32),
-            "dist": dist, "yaw_error": yaw_error, "rs_dist": rs,
-            "route_dist": route_to_spot(params, field, case.car, vehicle, rs), "shielded": false, "finishing": false, "action": jnp.zeros((2,), jnp.float32)}
+            "dist": dist, "yaw_error": yaw_error, "rs_dist": reeds_shepp_to_spot(params, case.car, vehicle, case.spot),
+            "shielded": false, "finishing": false, "action": jnp.zeros((2,), jnp.float32)}
     return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
-                 reward=zero, done=false, key=key, info=info, box_trig=box_trig(case), route=field)
+                 reward=zero, done=false, key=key, info=info, box_trig=box_trig(case))
 
 
 def observe_state(params: EnvParams, state: State, key) -> State:
     """``state`` with its observation and LiDAR ranges (``info["lidar"]``) computed; ``key``
     draws the sensor noise."""
-    obs, ranges = observe(params, state.vehicle, state.case, state.moving, key, state.box_trig, state.route)
+    obs, ranges = observe(params, state.vehicle, state.case, state.moving, key, state.box_trig)
     return state.replace(obs=obs, info={**state.info, "lidar": ranges})
 
 
@@ -574,7 +514,6 @@ def advance(params: EnvParams, state: State, action) -> State:
     collision = in_collision(car, vehicle, case, moving, trig)
     dist, yaw_error, inside = parking_errors(car, vehicle, case.spot)
     rs = reeds_shepp_to_spot(params, car, vehicle, case.spot)
-    route_dist = route_to_spot(params, state.route, car, vehicle, rs)
     abs_err = jnp.abs(yaw_error)
     strict = inside & (abs_err <= params.strict_yaw) & (jnp.abs(vehicle.v) <= params.strict_speed) & ~collision
     loose = (dist <= params.loose_distance) & (abs_err <= params.loose_yaw) & ~collision
@@ -586,12 +525,11 @@ def advance(params: EnvParams, state: State, action) -> State:
               + w.progress * (state.info["dist"] - dist)
               + w.heading_progress * (jnp.abs(state.info["yaw_error"]) - abs_err)
               + w.rs_progress * (state.info["rs_dist"] - rs)
-              + w.route_progress * (state.info["route_dist"] - route_dist)
               + w.success * strict)
     info = {"success": strict, "loose_success": loose, "collision": collision, "terminated": terminated,
             "truncated": truncated, "steps": steps, "lidar": state.info["lidar"],
             "nan_actions": state.info["nan_actions"] + had_nan.astype(jnp.int32), "dist": dist,
-            "yaw_error": yaw_error, "rs_dist": rs, "route_dist": route_dist, "shielded": state.info["shielded"],
+            "yaw_error": yaw_error, "rs_dist": rs, "shielded": state.info["shielded"],
             "finishing": state.info["finishing"], "action": jnp.asarray(action, jnp.float32)}
     return state.replace(vehicle=vehicle, moving=moving, reward=reward.astype(jnp.float32),
                          done=terminated | truncated, info=info)

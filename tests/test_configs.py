@@ -75,12 +75,10 @@ def test_config_equals_its_recipe_before_the_groups(name):
     assert {k: new.get(k, "<missing>") for k in moved} == moved
     # The new keys: the planner's node budget, the Reeds-Shepp finish (off: "none" unless
     # retrained with it), the shield's map check (off unless retrained with it), the env the
-    # policy is deployed in (as trained, unless retrained or redeployed), the devices the run
-    # is split over (all: the same run on any number), and the route map (off unless retrained
-    # with it).
+    # policy is deployed in (as trained, unless retrained or redeployed), and the devices the run
+    # is split over (all: the same run on any number).
     assert set(new) - set(moved) == {"demos.max_expansions", "env.finish_reach", "env.finish_margin",
                                      "env.finish_candidates", "env.finish_detour", "devices"} | (
-                                         {"env.route_cell", "env.reward.route_progress"} - set(retrained)) | (
                                          {"env.finish", "env.shield_map", "deploy_env"} - set(retrained))
     assert new["devices"] == 0 and new["env.finish_detour"] == 0.0
     assert new["env.finish"] == retrained.get("env.finish", "none")
