@@ -9,6 +9,7 @@ exactly as it was trained, and ``evaluate --cases F`` and ``plan`` agree case fo
 One *decision*, from a running state::
 
     action = act(state)                                    # f32[2], e.g. policy(state.obs)
+    action = back_off(action) while the car backs off      # when params.shield_recover
     action' = shield(state, action)                        # when params.shield (jaxpark.shield)
     actions = finish(state) if a clear path exists else action'   # when params.finish (jaxpark.finish)
     repeat x env.advance(actions[k])                       # stops at the first done step
@@ -33,7 +34,7 @@ from jaxpark.cases import Case, common_capacity, pad_case, stack_cases
 from jaxpark.env import EnvParams, State, advance, observe_state, reset_env, reset_to
 from jaxpark.finish import plan_finish
 from jaxpark.pedestrians import Pedestrians
-from jaxpark.shield import shield_action
+from jaxpark.shield import back_off, recovery, shield_action
 from jaxpark.trajectory import Trajectory
 
 #: The vehicle fields recorded every ``dt`` (a pose row of :class:`Episode`).
@@ -72,6 +73,10 @@ def _pose(state: State):
 def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
     """:func:`drive`, also returning the pose after each held step: ``(state, poses f32[repeat,
     5], taken bool[repeat])``; ``taken[k]`` is False for the steps after the episode ended."""
+    action = jnp.asarray(action, jnp.float32)
+    backed_off = state.info["backing"] > 0
+    if params.shield_recover:  # a car the shield kept stopping backs off (jaxpark.shield, point 7)
+        action = jnp.where(backed_off, back_off(action), action)
     if params.finish:  # a clear Reeds-Shepp path to the spot takes the decision over
         plan = plan_finish(params, state, repeat)
         finishing = plan.found
@@ -99,6 +104,10 @@ def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
         poses, taken = jnp.concatenate([poses, more]), jnp.concatenate([taken, more_taken])
     reward = first.reward - params.reward.shield * shielded
     info = {**first.info, "shielded": shielded, "finishing": finishing, "action": actions[0].astype(jnp.float32)}
+    if params.shield_recover:
+        info["blocked"], info["backing"] = recovery(params.shield_recover, state.info["blocked"],
+                                                    state.info["backing"], shielded)
+        info["backed_off"] = backed_off
     first = first.replace(reward=reward.astype(jnp.float32), info=info)
     return first, poses, taken
 
@@ -107,7 +116,8 @@ def drive(params: EnvParams, state: State, action, repeat: int = 1) -> State:
     """One decision of a running episode: the shield's verdict on ``action`` (``f32[2]``), then
     up to ``repeat`` (static) ``dt`` steps under it, stopping at the first done step. With
     ``params.finish`` a clear Reeds-Shepp path to the spot (:mod:`jaxpark.finish`) drives the
-    steps instead (``info["finishing"]``). ``reward`` is the sum of the steps' rewards less
+    steps instead (``info["finishing"]``); with ``params.shield_recover`` a car the shield kept
+    stopping backs off (``info["backed_off"]``, :func:`jaxpark.shield.recovery`). ``reward`` is the sum of the steps' rewards less
     ``reward.shield`` when the shield acted (``info["shielded"]``); ``obs`` is not updated (see
     the module docstring)."""
     return drive_recorded(params, state, action, repeat)[0]

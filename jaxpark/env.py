@@ -40,8 +40,10 @@ is. The auto-reset (``jaxpark.step``, ``env.step``, the trainer) is :mod:`jaxpar
 ``info`` holds ``success`` (strict), ``loose_success``, ``collision``, ``terminated``,
 ``truncated``, ``steps``, ``lidar`` (metres), ``nan_actions``, ``dist`` (m), ``yaw_error`` (rad),
 ``rs_dist`` (m), ``shielded`` (the safety shield acted on the last decision), ``finishing``
-(the Reeds-Shepp finish drove the last decision, :mod:`jaxpark.finish`) and ``action``
-(``f32[2]``, what the car drove: the last step's action, of a decision its first step's).
+(the Reeds-Shepp finish drove the last decision, :mod:`jaxpark.finish`), ``action``
+(``f32[2]``, what the car drove: the last step's action, of a decision its first step's) and
+the shield's back-off counters ``blocked``, ``backing`` and ``backed_off``
+(``EnvConfig.shield_recover``, :func:`jaxpark.shield.recovery`).
 
 Safety shield (``EnvConfig.shield``, off by default): part of the decision loop
 (:func:`jaxpark.decisions.drive`), not of this core. Before each decision it may replace the
@@ -145,6 +147,7 @@ class EnvConfig:
     shield_rays: int = 0                 # > n_rays: the shield checks this many rays (a denser scan)
     shield_substitute: str = "brake"     # what replaces a blocked action: "brake" or "nearest" safe action
     shield_map: bool = False             # also sweep the lot's map and its predicted pedestrians (what the finish knows)
+    shield_recover: int = 0              # > 0: after this many shielded decisions in a row, back off for as many
     # The Reeds-Shepp finish (jaxpark.finish): a checked analytic path to the spot once one is clear.
     finish: str = "none"                 # "none" or "reeds_shepp"
     finish_reach: float = 8.0            # m of Reeds-Shepp path to the parked pose at most
@@ -206,6 +209,7 @@ class EnvParams:
     shield_scan: int = struct.field(pytree_node=False, default=64)      # rays the shield checks
     shield_substitute: str = struct.field(pytree_node=False, default="brake")
     shield_map: bool = struct.field(pytree_node=False, default=False)  # the shield also sweeps the static map
+    shield_recover: int = struct.field(pytree_node=False, default=0)    # decisions blocked before a back-off (0: never)
     lidar_reduce: str = struct.field(pytree_node=False, default="subsample")
     rs_shaping: bool = struct.field(pytree_node=False, default=False)  # reward.rs_progress != 0
     track_moving: int = struct.field(pytree_node=False, default=0)
@@ -246,6 +250,10 @@ def make_params(config: EnvConfig) -> EnvParams:
     if config.shield_substitute not in SHIELD_SUBSTITUTES:
         raise ValueError(f"env config shield_substitute must be one of {', '.join(SHIELD_SUBSTITUTES)}, "
                          f"got {config.shield_substitute!r}")
+    if config.shield_recover < 0:
+        raise ValueError(f"env config shield_recover must be >= 0 (0: no back-off), got {config.shield_recover}")
+    if config.shield_recover and not config.shield:
+        raise ValueError("env config shield_recover needs shield: true (it backs off from what the shield blocks)")
     if config.shield_map and not config.shield:
         raise ValueError("env config shield_map needs shield: true (the map is a check of the shield)")
     if config.finish not in FINISHES:
@@ -287,7 +295,7 @@ def make_params(config: EnvConfig) -> EnvParams:
         shield=bool(config.shield), scan_rays=scan_rays, shield_scan=shield_scan,
         lidar_reduce=config.lidar_reduce, rs_shaping=config.reward.rs_progress != 0.0,
         track_moving=config.track_moving, shield_substitute=config.shield_substitute,
-        shield_map=bool(config.shield_map),
+        shield_map=bool(config.shield_map), shield_recover=int(config.shield_recover),
         finish=config.finish != "none", finish_reach=float(config.finish_reach),
         finish_candidates=config.finish_candidates, finish_detour=float(config.finish_detour),
         finish_steps=control_steps(config.finish_reach, config.max_accel, config.dt),
@@ -450,7 +458,8 @@ def first_state(params: EnvParams, case: Case, key, speed=0.0, steer=0.0) -> Sta
             "truncated": false, "steps": jnp.zeros((), jnp.int32),
             "lidar": jnp.zeros((params.scan_rays,), jnp.float32), "nan_actions": jnp.zeros((), jnp.int32),
             "dist": dist, "yaw_error": yaw_error, "rs_dist": reeds_shepp_to_spot(params, case.car, vehicle, case.spot),
-            "shielded": false, "finishing": false, "action": jnp.zeros((2,), jnp.float32)}
+            "shielded": false, "finishing": false, "action": jnp.zeros((2,), jnp.float32),
+            "blocked": jnp.zeros((), jnp.int32), "backing": jnp.zeros((), jnp.int32), "backed_off": false}
     return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
                  reward=zero, done=false, key=key, info=info, box_trig=box_trig(case))
 
@@ -526,11 +535,10 @@ def advance(params: EnvParams, state: State, action) -> State:
               + w.heading_progress * (jnp.abs(state.info["yaw_error"]) - abs_err)
               + w.rs_progress * (state.info["rs_dist"] - rs)
               + w.success * strict)
-    info = {"success": strict, "loose_success": loose, "collision": collision, "terminated": terminated,
-            "truncated": truncated, "steps": steps, "lidar": state.info["lidar"],
+    info = {**state.info, "success": strict, "loose_success": loose, "collision": collision,
+            "terminated": terminated, "truncated": truncated, "steps": steps,
             "nan_actions": state.info["nan_actions"] + had_nan.astype(jnp.int32), "dist": dist,
-            "yaw_error": yaw_error, "rs_dist": rs, "shielded": state.info["shielded"],
-            "finishing": state.info["finishing"], "action": jnp.asarray(action, jnp.float32)}
+            "yaw_error": yaw_error, "rs_dist": rs, "action": jnp.asarray(action, jnp.float32)}
     return state.replace(vehicle=vehicle, moving=moving, reward=reward.astype(jnp.float32),
                          done=terminated | truncated, info=info)
 

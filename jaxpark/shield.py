@@ -32,6 +32,16 @@ The check, once per decision (an action held for ``repeat`` steps of ``dt``):
    while the car is not within ``margin`` now, or when it touches the map (``CONTACT_SLACK``:
    the samples are up to ~0.1 m apart). The LiDAR's noise (5 cm) hides an obstacle inside the
    margin; the map does not. Moving obstacles stay the LiDAR's to see.
+6. With ``pedestrians`` too (``shield_map`` on a lot with moving obstacles), the footprint at every
+   ``dt`` of the held action and of the brake after it is checked against the pedestrians as the
+   finish predicts them (:class:`jaxpark.pedestrians.Pedestrians`, the simulator's own law,
+   yielding to the car), within ``margin``.
+7. With ``EnvConfig.shield_recover = K`` (:func:`recovery`, applied by the decision loop), a car
+   the shield has stopped for ``K`` decisions in a row backs off for the next ``K``: the
+   policy's throttle reversed (at least ``BACK_OFF_THROTTLE``), its steering kept, each decision
+   still checked here. A deterministic policy that keeps commanding a blocked motion otherwise
+   gets the same substitute every time, and the car rocks in place (a deadlock: most of
+   ``sac_mixed``'s timeouts, docs/results.md §12); backed off, it sees the lot from elsewhere.
 
 The ranges are measured from the footprint centre, ray ``i`` at ``yaw + 2 pi i / n_rays``
 (:mod:`jaxpark.sensors`). Rays fan out, so an obstacle thinner than the gap between two rays can
@@ -62,6 +72,8 @@ SUBSTITUTE_THROTTLES = (-1.0, -0.3, 0.3, 1.0)
 SUBSTITUTES = ("brake", "nearest")
 #: m by which the footprint grows for the map's contact test (the sweep's sample spacing).
 CONTACT_SLACK = 0.01
+#: The least throttle (normalised) of a back-off (``EnvConfig.shield_recover``).
+BACK_OFF_THROTTLE = 0.6
 
 
 class _MapView(NamedTuple):
@@ -147,6 +159,26 @@ def _returns(car: Car, ranges, lidar_range, margin, gap):
     # A return stands for the surface around it, up to half the angle to the next ray.
     reach = margin + ranges * (gap * math.sin(math.pi / n_rays))
     return px, py, seen, now, reach
+
+
+def back_off(action):
+    """``f32[2]``: ``action`` with its throttle reversed, at least :data:`BACK_OFF_THROTTLE` in
+    size (a zero throttle backs off in reverse), its steering kept."""
+    action = jnp.asarray(action, jnp.float32)
+    throttle = jnp.where(action[1] > 0, -1.0, 1.0) * jnp.maximum(jnp.abs(action[1]), BACK_OFF_THROTTLE)
+    return jnp.stack([action[0], jnp.where(jnp.isnan(action[1]), action[1], throttle)])
+
+
+def recovery(after: int, blocked, backing, shielded):
+    """``(blocked, backing)`` after a decision: ``blocked`` (``i32[]``) counts the decisions in a
+    row the shield replaced (``shielded``), those of a back-off aside; when it reaches
+    ``after`` it is reset and ``backing``, the back-off decisions still to come, becomes
+    ``after``; otherwise ``backing`` counts down to 0."""
+    was_backing = backing > 0
+    blocked = jnp.where(shielded & ~was_backing, blocked + 1, 0)
+    start = blocked >= after
+    backing = jnp.where(start, after, jnp.maximum(backing - 1, 0))
+    return jnp.where(start, 0, blocked).astype(jnp.int32), backing.astype(jnp.int32)
 
 
 def brake_steps_for(max_speed: float, max_accel: float, dt: float) -> int:

@@ -178,8 +178,10 @@ def collect(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: Trainin
 
     demos = ts.demos if cur.enabled and config.demos.starts else None
     nxt, tag = sharding.over_lots(step_lots, mesh, replicated=(2, 3))(states, env_action, ts.level, demos)
-    if params.finish:   # where the Reeds-Shepp finish drove, the replay learns the action it drove
-        stored_action = executed_actions(algo, nxt.info["finishing"], nxt.info["action"], stored_action)
+    if params.finish or params.shield_recover:
+        # where the Reeds-Shepp finish drove or the car backed off, the replay learns what it drove
+        stored_action = executed_actions(algo, nxt.info["finishing"] | nxt.info["backed_off"], nxt.info["action"],
+                                         stored_action)
     valid = ~states.done
     rows = {"obs": states.obs, "action": stored_action, "reward": nxt.reward, "next_obs": nxt.obs,
             "terminated": nxt.info["terminated"], "valid": valid}
@@ -206,7 +208,8 @@ def collect(config: TrainConfig, algo: Algorithm, params: EnvParams, ts: Trainin
 def executed_actions(algo: Algorithm, finishing, executed, stored):
     """The actions the replay stores: ``executed`` (``f32[N, 2]``, the first step a decision
     drove; mapped onto the algorithm's action set as its demonstrations are, DQN: the nearest grid
-    index) where ``finishing`` (``bool[N]``), else the algorithm's own ``stored`` ones."""
+    index) where ``finishing`` (``bool[N]``: the finish drove, or the car backed off), else the
+    algorithm's own ``stored`` ones."""
     store = algo.demo_actions[1] if algo.demo_actions is not None else (lambda a: a)
     mine = store(executed).astype(stored.dtype)
     return jnp.where(finishing.reshape(finishing.shape + (1,) * (stored.ndim - 1)), mine, stored)
