@@ -117,9 +117,9 @@ def drive(params: EnvParams, state: State, action, repeat: int = 1) -> State:
     up to ``repeat`` (static) ``dt`` steps under it, stopping at the first done step. With
     ``params.finish`` a clear Reeds-Shepp path to the spot (:mod:`jaxpark.finish`) drives the
     steps instead (``info["finishing"]``); with ``params.shield_recover`` a car the shield kept
-    stopping backs off (``info["backed_off"]``, :func:`jaxpark.shield.recovery`). ``reward`` is the sum of the steps' rewards less
-    ``reward.shield`` when the shield acted (``info["shielded"]``); ``obs`` is not updated (see
-    the module docstring)."""
+    stopping backs off (``info["backed_off"]``, :func:`jaxpark.shield.recovery`). ``reward`` is
+    the sum of the steps' rewards less ``reward.shield`` when the shield acted
+    (``info["shielded"]``); ``obs`` is not updated (see the module docstring)."""
     return drive_recorded(params, state, action, repeat)[0]
 
 

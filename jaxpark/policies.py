@@ -11,7 +11,8 @@ A policy directory is written by ``python -m jaxpark.train`` (``OUT/policy``, se
 (:func:`jaxpark.agents.core.make_algorithm`) rebuilds the network that ``params.msgpack`` fills.
 The policy runs in the env it was trained in, with the config's ``deploy_env`` overrides (the
 shipped SAC policies: ``shield_map=true``, the shield also reads the lot's map and predicts its
-pedestrians, and ``finish_detour=1.0``, a blocked finish may first drive 1 m);
+pedestrians, and ``finish_detour=1.0``, a blocked finish may first drive 1 m; ``sac_mixed``
+also ``shield_recover=4``, a car the shield holds for 4 decisions backs off);
 :meth:`LoadedPolicy.with_env` changes it further.
 """
 

@@ -26,11 +26,13 @@ FINISH_AND_SHIELD = {"env.finish": "reeds_shepp", "env.lidar_rays": 128, "env.li
                      "env.shield_rays": 128, "env.shield_margin": 0.06, "env.shield_substitute": "nearest",
                      "env.reward.shield": 0.1}
 GRID = {"env.grid_size": 8, "env.grid_cell": 1.5}
-#: And deployed with the shield's map check and the finish's detour (trained without them; results §12, §13).
+#: And deployed with the shield's map check and the finish's detour (trained without them; results §12, §13);
+#: sac_mixed also with the shield's back-off (results §12, session 20).
 MAP = {"deploy_env": ["shield_map=true", "finish_detour=1.0"]}
 RETRAINED = {"sac_perpendicular": {"total_steps": 3080192, **FINISH_AND_SHIELD, **GRID, **MAP},
              "sac_parallel": {"total_steps": 3162112, **FINISH_AND_SHIELD, **GRID, **MAP},
-             "sac_mixed": {"total_steps": 2758080, "env.finish": "reeds_shepp", **GRID, **MAP}}
+             "sac_mixed": {"total_steps": 2758080, "env.finish": "reeds_shepp", **GRID,
+                           "deploy_env": [*MAP["deploy_env"], "shield_recover=4"]}}
 
 
 def _flat(d, prefix=""):

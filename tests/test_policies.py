@@ -21,7 +21,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RECORDED = {
     "sac_perpendicular": ("perpendicular", 20),
     "sac_parallel": ("parallel", 20),
-    "sac_mixed": ("mixed", 17),
+    "sac_mixed": ("mixed", 18),
     "dqn_perpendicular": ("perpendicular", 18),
     "dqn_parallel": ("parallel", 14),
     "dqn_mixed": ("mixed", 10),
@@ -55,6 +55,8 @@ def test_shipped_sac_policies_deploy_with_the_map_shield_and_the_detour(name):
     §12-13): the numbers above and in the README are of the shield that also reads the lot's map
     and of the finish that may detour."""
     policy = load_policy(os.path.join(ROOT, "policies", name))
-    assert policy.deploy_env == policy.train_config.deploy_env == ("shield_map=true", "finish_detour=1.0")
+    back_off = ("shield_recover=4",) if name == "sac_mixed" else ()
+    assert policy.deploy_env == policy.train_config.deploy_env == ("shield_map=true", "finish_detour=1.0", *back_off)
     assert policy.env_config.shield_map and not policy.train_config.env.shield_map
     assert policy.env_config.finish_detour == 1.0 and policy.train_config.env.finish_detour == 0.0
+    assert policy.env_config.shield_recover == (4 if back_off else 0) and policy.train_config.env.shield_recover == 0
