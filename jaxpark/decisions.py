@@ -74,8 +74,9 @@ def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
     """:func:`drive`, also returning the pose after each held step: ``(state, poses f32[repeat,
     5], taken bool[repeat])``; ``taken[k]`` is False for the steps after the episode ended."""
     action = jnp.asarray(action, jnp.float32)
-    backed_off = state.info["backing"] > 0
+    backed_off = jnp.zeros((), bool)
     if params.shield_recover:  # a car the shield kept stopping backs off (jaxpark.shield, point 7)
+        backed_off = state.info["backing"] > 0
         action = jnp.where(backed_off, back_off(action), action)
     if params.finish:  # a clear Reeds-Shepp path to the spot takes the decision over
         plan = plan_finish(params, state, repeat)
@@ -107,7 +108,7 @@ def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
     if params.shield_recover:
         info["blocked"], info["backing"] = recovery(params.shield_recover, state.info["blocked"],
                                                     state.info["backing"], shielded)
-        info["backed_off"] = backed_off
+        info["backed_off"] = backed_off & ~finishing   # where the finish drove, it drove
     first = first.replace(reward=reward.astype(jnp.float32), info=info)
     return first, poses, taken
 

@@ -42,8 +42,8 @@ is. The auto-reset (``jaxpark.step``, ``env.step``, the trainer) is :mod:`jaxpar
 ``rs_dist`` (m), ``shielded`` (the safety shield acted on the last decision), ``finishing``
 (the Reeds-Shepp finish drove the last decision, :mod:`jaxpark.finish`), ``action``
 (``f32[2]``, what the car drove: the last step's action, of a decision its first step's) and
-the shield's back-off counters ``blocked``, ``backing`` and ``backed_off``
-(``EnvConfig.shield_recover``, :func:`jaxpark.shield.recovery`).
+the shield's back-off (``EnvConfig.shield_recover``, :func:`jaxpark.shield.recovery`): the
+counters ``blocked`` and ``backing`` and the flag ``backed_off`` (the last decision backed off).
 
 Safety shield (``EnvConfig.shield``, off by default): part of the decision loop
 (:func:`jaxpark.decisions.drive`), not of this core. Before each decision it may replace the
@@ -253,7 +253,8 @@ def make_params(config: EnvConfig) -> EnvParams:
     if config.shield_recover < 0:
         raise ValueError(f"env config shield_recover must be >= 0 (0: no back-off), got {config.shield_recover}")
     if config.shield_recover and not config.shield:
-        raise ValueError("env config shield_recover needs shield: true (it backs off from what the shield blocks)")
+        raise ValueError("env config shield_recover needs shield: true (it backs off from what the shield "
+                         "blocks); with shield=false set shield_recover=0 too")
     if config.shield_map and not config.shield:
         raise ValueError("env config shield_map needs shield: true (the map is a check of the shield)")
     if config.finish not in FINISHES:

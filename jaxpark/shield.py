@@ -40,8 +40,8 @@ The check, once per decision (an action held for ``repeat`` steps of ``dt``):
    the shield has stopped for ``K`` decisions in a row backs off for the next ``K``: the
    policy's throttle reversed (at least ``BACK_OFF_THROTTLE``), its steering kept, each decision
    still checked here. A deterministic policy that keeps commanding a blocked motion otherwise
-   gets the same substitute every time, and the car rocks in place (a deadlock: most of
-   ``sac_mixed``'s timeouts, docs/results.md §12); backed off, it sees the lot from elsewhere.
+   gets the same few substitutes over and over, and the car rocks in place (a deadlock: most
+   of ``sac_mixed``'s timeouts, docs/results.md §12); backed off, it sees the lot from elsewhere.
 
 The ranges are measured from the footprint centre, ray ``i`` at ``yaw + 2 pi i / n_rays``
 (:mod:`jaxpark.sensors`). Rays fan out, so an obstacle thinner than the gap between two rays can
@@ -163,7 +163,9 @@ def _returns(car: Car, ranges, lidar_range, margin, gap):
 
 def back_off(action):
     """``f32[2]``: ``action`` with its throttle reversed, at least :data:`BACK_OFF_THROTTLE` in
-    size (a zero throttle backs off in reverse), its steering kept."""
+    size (a zero throttle becomes a forward one), its steering kept. The throttle is an
+    acceleration: a car rolling on under a gentle brake is pushed on, not back (the shield still
+    judges it); the deadlock this is for is a car at a crawl asked for full throttle."""
     action = jnp.asarray(action, jnp.float32)
     throttle = jnp.where(action[1] > 0, -1.0, 1.0) * jnp.maximum(jnp.abs(action[1]), BACK_OFF_THROTTLE)
     return jnp.stack([action[0], jnp.where(jnp.isnan(action[1]), action[1], throttle)])

@@ -79,7 +79,7 @@ def test_config_equals_its_recipe_before_the_groups(name):
     # retrained with it), the shield's map check (off unless retrained with it), the env the
     # policy is deployed in (as trained, unless retrained or redeployed), and the devices the run
     # is split over (all: the same run on any number), and the shield's back-off (off in
-    # training; the SAC policies deploy with it).
+    # training; sac_mixed deploys with it).
     assert set(new) - set(moved) == {"demos.max_expansions", "env.finish_reach", "env.finish_margin",
                                      "env.finish_candidates", "env.finish_detour", "env.shield_recover", "devices"} | (
                                          {"env.finish", "env.shield_map", "deploy_env"} - set(retrained))

@@ -113,13 +113,16 @@ def test_the_replay_stores_the_back_off_it_drove(tmp_path):
     ts = trainer.init_state(cfg, algo, params, jax.random.PRNGKey(0))
     case = _toward_box(tmp_path)
     start = jaxpark.env.reset_to(params, case, jax.random.key(0))
-    # every lot is the deadlock, 2 decisions blocked already: the next decision backs off
-    start = start.replace(info={**start.info, "backing": jnp.int32(2)})
+    # every lot is the deadlock; lots 0 and 1 are in a back-off already, lots 2 and 3 are not
     states = jax.tree_util.tree_map(lambda a: jnp.stack([a] * 4), start)
+    states = states.replace(info={**states.info, "backing": jnp.array([2, 2, 0, 0], jnp.int32)})
     ts = ts.replace(env_states=states)
     nxt, rows = jax.jit(lambda ts, k: trainer.collect(cfg, algo, params, ts, k))(ts, jax.random.PRNGKey(2))
-    assert bool(jnp.all(nxt.env_states.info["backed_off"]))
+    backed = np.asarray(nxt.env_states.info["backed_off"])
+    np.testing.assert_array_equal(backed, [True, True, False, False])
     uniform, _ = algo.explore(ts.agent, ts.env_states.obs, jax.random.PRNGKey(2), jnp.array(True))
-    np.testing.assert_allclose(np.asarray(rows["action"]), np.asarray(nxt.env_states.info["action"]), atol=1e-6)
-    np.testing.assert_allclose(np.asarray(rows["action"][:, 0]), np.asarray(uniform[:, 0]), atol=1e-6)
-    assert bool(jnp.all(jnp.sign(rows["action"][:, 1]) == -jnp.sign(uniform[:, 1])))
+    stored, drove, uniform = (np.asarray(a) for a in (rows["action"], nxt.env_states.info["action"], uniform))
+    np.testing.assert_allclose(stored[:2], drove[:2], atol=1e-6)               # what it drove
+    np.testing.assert_allclose(stored[:2, 0], uniform[:2, 0], atol=1e-6)        # the agent's steering,
+    assert np.all(np.sign(stored[:2, 1]) == -np.sign(uniform[:2, 1]))           # its throttle reversed
+    np.testing.assert_allclose(stored[2:], uniform[2:], atol=1e-6)              # the agent's own
