@@ -84,7 +84,7 @@ def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
         # The shield judges the policy's action only when the finish does not drive (a real
         # branch when one lot is driven; under vmap both sides run).
         action, shielded = jax.lax.cond(
-            finishing, lambda: (jnp.asarray(action, jnp.float32), jnp.zeros((), bool)),
+            finishing, lambda: (action, jnp.zeros((), bool)),
             lambda: tuple(jnp.asarray(x, t) for x, t in zip(shielded_action(params, state, action, repeat),
                                                              (jnp.float32, bool))))
         actions = jnp.where(finishing, plan.actions, jnp.broadcast_to(action, (repeat, 2)))
