@@ -481,3 +481,44 @@ def test_drive_is_repeated_steps_with_summed_reward(tmp_path):
     assert int(h.info["steps"]) == 7 and bool(h.done) and bool(h.info["truncated"])
     one = held(env.params, s0, action, 1)
     assert int(one.info["steps"]) == 1
+
+
+def test_gear_shifts_count_as_path_stats_and_cost_reward_gear():
+    """``info["gear_shifts"]`` counts the reversals of the rear axle's motion exactly as the NumPy
+    ``path_stats`` counts them on the driven poses, and ``reward.gear`` charges each one."""
+    from jaxpark.trajectory import Trajectory, path_stats
+    plain = jaxpark.make("perpendicular", lidar_noise=0.0, n_rays=16, grid_size=1, max_moving=0)
+    taxed = jaxpark.make("perpendicular", lidar_noise=0.0, n_rays=16, grid_size=1, max_moving=0,
+                         reward={"gear": 0.7})
+    step = jax.jit(jax.vmap(jaxpark.step_env, in_axes=(None, 0, 0, None)))
+    n = 8
+    s_plain = s_taxed = jax.vmap(plain.reset)(jax.random.split(jax.random.key(5), n))
+    rng = np.random.default_rng(6)
+    poses = [np.stack([np.asarray(s_plain.vehicle.x), np.asarray(s_plain.vehicle.y),
+                       np.asarray(s_plain.vehicle.yaw)], -1)]
+    alive = np.ones(n, bool)
+    period = rng.integers(3, 7, n)        # the car rocks: ahead for p steps, then 2 p back, 2 p ahead, ...
+    for t in range(80):
+        throttle = np.where(((t + period) // (2 * period)) % 2 == 0, 1.0, -1.0)
+        actions = np.stack([rng.uniform(-1, 1, n), throttle], -1).astype(np.float32)
+        nxt_plain = step(jax.random.key(t), s_plain, jnp.asarray(actions), plain.params)
+        nxt_taxed = step(jax.random.key(t), s_taxed, jnp.asarray(actions), taxed.params)
+        shifted = np.asarray(nxt_plain.info["gear_shifts"] - s_plain.info["gear_shifts"])
+        running = alive & ~np.asarray(s_plain.done)
+        np.testing.assert_allclose(np.asarray(nxt_taxed.reward)[running],
+                                   (np.asarray(nxt_plain.reward) - 0.7 * shifted)[running], atol=1e-5)
+        alive &= ~np.asarray(nxt_plain.done)
+        poses.append(np.stack([np.asarray(nxt_plain.vehicle.x), np.asarray(nxt_plain.vehicle.y),
+                               np.asarray(nxt_plain.vehicle.yaw)], -1))
+        s_plain, s_taxed = nxt_plain, nxt_taxed
+    poses = np.stack(poses, 1)
+    final = np.asarray(s_plain.info["gear_shifts"])
+    assert alive.sum() >= 4 and final[alive].min() >= 3, (alive, final)
+    for i in np.flatnonzero(alive):
+        p = poses[i]
+        zeros = np.zeros(len(p))
+        traj = Trajectory(t=np.arange(len(p)) * 0.1, x=p[:, 0], y=p[:, 1], yaw=p[:, 2], v=zeros, steer=zeros)
+        assert final[i] == path_stats(traj)[1], i
+    # the counter starts at 0 on reset, and the reward term is off by default
+    assert int(plain.reset(jax.random.key(1)).info["gear_shifts"]) == 0
+    assert float(plain.params.reward.gear) == 0.0
