@@ -26,14 +26,12 @@ Reward (weights in :class:`RewardConfig`)::
 
     - w_distance * dist - w_heading * |yaw error| - w_collision * collision - w_time
     + w_progress * (dist_before - dist) + w_heading_progress * (|err_before| - |err|)
-    + w_rs_progress * (rs_before - rs) + w_success * strict_success - w_gear * gear_shift
+    + w_rs_progress * (rs_before - rs) + w_success * strict_success
 
 ``rs`` (``info["rs_dist"]``, m) is the length of the shortest Reeds-Shepp path from the rear axle
 to its parked pose (the car centred in the spot, on the spot's heading), obstacles ignored: the
 distance a car that drives both ways and turns no tighter than its minimum radius still has to
 go. It is computed only when ``w_rs_progress`` is not 0 (else ``rs_dist`` reads 0).
-``gear_shift`` is 1 on a step whose motion (the rear axle's signed displacement, more than
-``MIN_MOTION`` m) reverses the last one, the gear shifts of :func:`jaxpark.trajectory.path_stats`.
 
 Termination: ``terminated`` on strict success or collision, ``truncated`` when ``steps`` reaches
 ``max_steps``; ``done = terminated | truncated``. This module is the core: :func:`reset_env` and
@@ -45,9 +43,7 @@ is. The auto-reset (``jaxpark.step``, ``env.step``, the trainer) is :mod:`jaxpar
 (the Reeds-Shepp finish drove the last decision, :mod:`jaxpark.finish`), ``action``
 (``f32[2]``, what the car drove: the last step's action, of a decision its first step's) and
 the shield's back-off (``EnvConfig.shield_recover``, :func:`jaxpark.shield.recovery`): the
-counters ``blocked`` and ``backing`` and the flag ``backed_off`` (the last decision backed off);
-``direction`` (+1 / -1: the last motion forward or back, 0 before the car moved) and
-``gear_shifts`` (reversals so far).
+counters ``blocked`` and ``backing`` and the flag ``backed_off`` (the last decision backed off).
 
 Safety shield (``EnvConfig.shield``, off by default): part of the decision loop
 (:func:`jaxpark.decisions.drive`), not of this core. Before each decision it may replace the
@@ -110,7 +106,6 @@ class RewardConfig:
     success: float = 10.0        # on the step that parks strictly
     shield: float = 0.0          # per decision the safety shield brakes (EnvConfig.shield)
     rs_progress: float = 0.0     # per metre of Reeds-Shepp distance to the parked pose gained
-    gear: float = 0.0            # per gear shift (the car's direction of motion reverses)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,7 +173,6 @@ class RewardWeights:
     success: jnp.ndarray
     shield: jnp.ndarray
     rs_progress: jnp.ndarray
-    gear: jnp.ndarray
 
 
 @struct.dataclass
@@ -466,8 +460,7 @@ def first_state(params: EnvParams, case: Case, key, speed=0.0, steer=0.0) -> Sta
             "lidar": jnp.zeros((params.scan_rays,), jnp.float32), "nan_actions": jnp.zeros((), jnp.int32),
             "dist": dist, "yaw_error": yaw_error, "rs_dist": reeds_shepp_to_spot(params, case.car, vehicle, case.spot),
             "shielded": false, "finishing": false, "action": jnp.zeros((2,), jnp.float32),
-            "blocked": jnp.zeros((), jnp.int32), "backing": jnp.zeros((), jnp.int32), "backed_off": false,
-            "direction": jnp.zeros((), jnp.int32), "gear_shifts": jnp.zeros((), jnp.int32)}
+            "blocked": jnp.zeros((), jnp.int32), "backing": jnp.zeros((), jnp.int32), "backed_off": false}
     return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
                  reward=zero, done=false, key=key, info=info, box_trig=box_trig(case))
 
@@ -517,22 +510,6 @@ def reset_to(params: EnvParams, case: Case, key) -> State:
     return observe_state(params, first_state(params, case, k_state), k_obs)
 
 
-#: m, the least signed displacement of the rear axle in one step that counts as motion (the
-#: threshold of :func:`jaxpark.trajectory.path_stats`).
-MIN_MOTION = 1e-4
-
-
-def motion_direction(before: VehicleState, after: VehicleState, last):
-    """``(direction, shifted)``: the step's direction of motion (+1 forward, -1 back; ``last``,
-    int32, where the rear axle moved less than :data:`MIN_MOTION` m along the mean heading) and
-    whether it reverses ``last`` (a gear shift; never from ``last == 0``)."""
-    mid = before.yaw + 0.5 * geometry.wrap_angle(after.yaw - before.yaw)
-    ds = (after.x - before.x) * jnp.cos(mid) + (after.y - before.y) * jnp.sin(mid)
-    now = jnp.where(jnp.abs(ds) > MIN_MOTION, jnp.sign(ds).astype(jnp.int32), 0)
-    shifted = (now != 0) & (last != 0) & (now != last)
-    return jnp.where(now != 0, now, last).astype(jnp.int32), shifted
-
-
 def advance(params: EnvParams, state: State, action) -> State:
     """One ``dt`` of a running episode under ``action`` (``f32[2]``): the car, the moving
     obstacles, collision, success, reward and ``info``; ``obs`` is not updated (the sensors are
@@ -551,7 +528,6 @@ def advance(params: EnvParams, state: State, action) -> State:
     strict = inside & (abs_err <= params.strict_yaw) & (jnp.abs(vehicle.v) <= params.strict_speed) & ~collision
     loose = (dist <= params.loose_distance) & (abs_err <= params.loose_yaw) & ~collision
     steps = state.info["steps"] + 1
-    direction, shifted = motion_direction(state.vehicle, vehicle, state.info["direction"])
     terminated = strict | collision
     truncated = (steps >= params.max_steps) & ~terminated
     w = params.reward
@@ -559,12 +535,11 @@ def advance(params: EnvParams, state: State, action) -> State:
               + w.progress * (state.info["dist"] - dist)
               + w.heading_progress * (jnp.abs(state.info["yaw_error"]) - abs_err)
               + w.rs_progress * (state.info["rs_dist"] - rs)
-              + w.success * strict - w.gear * shifted)
+              + w.success * strict)
     info = {**state.info, "success": strict, "loose_success": loose, "collision": collision,
             "terminated": terminated, "truncated": truncated, "steps": steps,
             "nan_actions": state.info["nan_actions"] + had_nan.astype(jnp.int32), "dist": dist,
-            "yaw_error": yaw_error, "rs_dist": rs, "action": jnp.asarray(action, jnp.float32),
-            "direction": direction, "gear_shifts": state.info["gear_shifts"] + shifted.astype(jnp.int32)}
+            "yaw_error": yaw_error, "rs_dist": rs, "action": jnp.asarray(action, jnp.float32)}
     return state.replace(vehicle=vehicle, moving=moving, reward=reward.astype(jnp.float32),
                          done=terminated | truncated, info=info)
 
