@@ -291,8 +291,9 @@ def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], ac
     last batch padded, so one shape compiles; ``batch=1`` times every case on its own, without
     ``vmap``, so its ``lax.cond`` branches are real and a case pays only for its own), split
     over the devices of ``mesh`` (default: all local ones, :func:`jaxpark.sharding.local_mesh`;
-    a batch is padded to a multiple of their number). With ``timing`` the first batch runs twice
-    and ``timing`` receives ``compile_s`` and ``run_s`` (warm seconds in all)."""
+    a batch is padded to a multiple of their number). The rollout is compiled ahead of the first
+    batch, so every batch runs once and warm; ``timing`` receives ``compile_s`` (tracing and
+    compiling) and ``run_s`` (warm seconds in all)."""
     if batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
     cases = list(cases)
@@ -308,24 +309,23 @@ def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], ac
     size = -(-min(batch, len(cases)) // n_dev) * n_dev
     rollout_lots = _vmap_lots(make_rollout(params, policy, action_repeat=action_repeat), size // n_dev)
     runner = jax.jit(sharding.over_lots(rollout_lots, mesh))
-    compile_s, run_s = 0.0, 0.0
+    compiled, compile_s, run_s = None, 0.0, 0.0
     for lo in range(0, len(cases), size):
         chunk = cases[lo:lo + size]
         pad = size - len(chunk)          # the padded rows' results are dropped
         stacked = stack_cases(padded[lo:lo + size] + [padded[lo + len(chunk) - 1]] * pad)
         chunk_keys = keys[np.asarray(list(range(lo, lo + len(chunk))) + [lo] * pad)]
         stacked, chunk_keys = sharding.put_lots((stacked, chunk_keys), mesh)
-        t = time.perf_counter()
-        rows = jax.block_until_ready(runner(stacked, chunk_keys))
-        if lo == 0:
-            compile_s = time.perf_counter() - t
+        if compiled is None:             # traced and compiled ahead of the first batch, timed apart
             t = time.perf_counter()
-            rows = jax.block_until_ready(runner(stacked, chunk_keys))
-            compile_s -= time.perf_counter() - t
+            compiled = runner.lower(stacked, chunk_keys).compile()
+            compile_s = time.perf_counter() - t
+        t = time.perf_counter()
+        rows = jax.block_until_ready(compiled(stacked, chunk_keys))
         elapsed = time.perf_counter() - t
         run_s += elapsed
         if timing is not None:
-            timing.update(compile_s=max(compile_s, 0.0), run_s=run_s)
+            timing.update(compile_s=compile_s, run_s=run_s)
         rows = jax.device_get(rows)
         for i, case in enumerate(chunk):
             yield lo + i, case, {**{k: v[i] for k, v in rows.items()}, "time_s": elapsed / len(chunk)}
