@@ -109,7 +109,6 @@ def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
         info["blocked"], info["backing"] = recovery(params.shield_recover, state.info["blocked"],
                                                     state.info["backing"], shielded)
         info["backed_off"] = backed_off & ~finishing   # where the finish drove, it drove
-        info["backed_off_before"] = state.info["backed_off_before"] | info["backed_off"]   # in this episode
     first = first.replace(reward=reward.astype(jnp.float32), info=info)
     return first, poses, taken
 

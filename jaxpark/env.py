@@ -154,7 +154,6 @@ class EnvConfig:
     finish_margin: float = 0.05          # m by which the footprint is inflated when a path is checked
     finish_candidates: int = 3           # shortest paths checked per decision, shortest first
     finish_detour: float = 0.0           # m of one arc or straight tried first when no path is clear (0: none)
-    finish_approach: float = 0.0         # m of a two-leg path via an approach pose, once the car has backed off (0: none)
     # What "parked" means (strict: all corners in the spot; loose: the centre near it).
     strict_yaw_deg: float = 5.0          # degrees of heading error at most, strict
     strict_speed: float = 0.2            # m/s at most, strict
@@ -218,7 +217,6 @@ class EnvParams:
     finish_reach: float = struct.field(pytree_node=False, default=8.0)  # m
     finish_candidates: int = struct.field(pytree_node=False, default=3)
     finish_detour: float = struct.field(pytree_node=False, default=0.0)  # m
-    finish_approach: float = struct.field(pytree_node=False, default=0.0)  # m
     finish_steps: int = struct.field(pytree_node=False, default=1)      # dt steps a finish plan holds
     brake_steps: int = struct.field(pytree_node=False, default=1)       # dt steps a full brake from max_speed takes
 
@@ -267,11 +265,6 @@ def make_params(config: EnvConfig) -> EnvParams:
         raise ValueError(f"env config finish_margin must be in [0, 1) m, got {config.finish_margin}")
     if not (math.isfinite(config.finish_detour) and 0 <= config.finish_detour < config.finish_reach):
         raise ValueError(f"env config finish_detour must be in [0, finish_reach) m, got {config.finish_detour}")
-    if not (math.isfinite(config.finish_approach) and 0 <= config.finish_approach <= 40):
-        raise ValueError(f"env config finish_approach must be in [0, 40] m (0: none), got {config.finish_approach}")
-    if config.finish_approach and not config.shield_recover:
-        raise ValueError("env config finish_approach needs shield_recover > 0 (the approach is tried once the car "
-                         "has backed off); with shield_recover=0 set finish_approach=0 too")
     if not 1 <= config.finish_candidates <= 44:
         raise ValueError(f"env config finish_candidates must be in [1, 44], got {config.finish_candidates}")
     if config.lidar_reduce not in LIDAR_REDUCTIONS:
@@ -306,8 +299,7 @@ def make_params(config: EnvConfig) -> EnvParams:
         shield_map=bool(config.shield_map), shield_recover=int(config.shield_recover),
         finish=config.finish != "none", finish_reach=float(config.finish_reach),
         finish_candidates=config.finish_candidates, finish_detour=float(config.finish_detour),
-        finish_approach=float(config.finish_approach),
-        finish_steps=control_steps(max(config.finish_reach, config.finish_approach), config.max_accel, config.dt),
+        finish_steps=control_steps(config.finish_reach, config.max_accel, config.dt),
         brake_steps=brake_steps_for(config.max_speed, config.max_accel, config.dt))
     if config.lot_bank < 0:
         raise ValueError(f"env config lot_bank must be >= 0, got {config.lot_bank}")
@@ -468,8 +460,7 @@ def first_state(params: EnvParams, case: Case, key, speed=0.0, steer=0.0) -> Sta
             "lidar": jnp.zeros((params.scan_rays,), jnp.float32), "nan_actions": jnp.zeros((), jnp.int32),
             "dist": dist, "yaw_error": yaw_error, "rs_dist": reeds_shepp_to_spot(params, case.car, vehicle, case.spot),
             "shielded": false, "finishing": false, "action": jnp.zeros((2,), jnp.float32),
-            "blocked": jnp.zeros((), jnp.int32), "backing": jnp.zeros((), jnp.int32), "backed_off": false,
-            "backed_off_before": false}
+            "blocked": jnp.zeros((), jnp.int32), "backing": jnp.zeros((), jnp.int32), "backed_off": false}
     return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
                  reward=zero, done=false, key=key, info=info, box_trig=box_trig(case))
 

@@ -22,15 +22,6 @@ or a right arc, then one of the ``DETOUR_CANDIDATES`` shortest Reeds-Shepp paths
 checked the same way. A car wedged beside a neighbour, whose every direct path swings a corner
 into it, backs off or pulls forward first.
 
-When still none is clear, ``finish_approach`` is set (metres) and the car has backed off in this
-episode (``EnvConfig.shield_recover``; ``info["backed_off_before"]``), it tries a two-leg path
-through an approach pose: :func:`approach_paths` (``APPROACH_OFFSETS``, poses on the spot's
-heading in front of it, behind it and beside it; the ``APPROACH_CANDIDATES`` shortest paths to
-each, then the shortest from there to the parked pose), the whole of it checked the same way and
-at most ``finish_approach`` metres long; the car drives the first leg and plans again at the next
-decision. A car that the shield held on the wrong side of a row of bays drives round to an
-approach pose instead of rocking between the block and the back-off.
-
 The first statically clear path is driven if no pedestrian is predicted on it: the decision's
 ``repeat`` steps get that path's per-``dt`` steering and throttle
 (:func:`jaxpark.reeds_shepp.path_controls_jax`, from the car's pose and speed), in place of the
@@ -138,13 +129,10 @@ def plan_finish(params, state, repeat: int) -> FinishPlan:
 
     def if_close(_):
         # float32 slack: the shortest length and candidate 0 are computed apart.
-        close = reeds_shepp.shortest_length_jax(pose, goal, radius) <= reach + SHORTEST_SLACK
+        close = reeds_shepp.shortest_length_jax(pose, goal, radius) <= params.finish_reach + SHORTEST_SLACK
         return jax.lax.cond(close, lambda _: _search(params, state, repeat), lambda _: none, None)
 
-    reach = params.finish_reach
-    if params.finish_approach > 0.0:  # a car that has backed off searches from farther, for an approach
-        reach = jnp.where(state.info["backed_off_before"], max(reach, params.finish_approach), reach)
-    near = jnp.hypot(pose[0] - goal[0], pose[1] - goal[1]) <= reach
+    near = jnp.hypot(pose[0] - goal[0], pose[1] - goal[1]) <= params.finish_reach
     return jax.lax.cond(near, if_close, lambda _: none, None)
 
 
@@ -172,45 +160,6 @@ def detour_paths(pose, goal, radius, detour: float, k: int = DETOUR_CANDIDATES) 
     order = jnp.argsort(length.reshape(-1), stable=True)
     flat = lambda a: a.reshape((n * k,) + a.shape[2:])[order]
     return reeds_shepp.Candidates(types=flat(types), lengths=flat(lengths), length=flat(length), valid=flat(valid))
-
-
-#: Approach poses (:func:`approach_paths`), in the spot's frame: metres along its heading and to its left.
-APPROACH_OFFSETS = ((-5.0, 0.0), (-3.5, 0.0), (-2.0, 0.0), (2.0, 0.0), (3.5, 0.0), (5.0, 0.0),
-                    (-2.5, 2.2), (0.0, 2.2), (2.5, 2.2), (-2.5, -2.2), (0.0, -2.2), (2.5, -2.2))
-#: m: the second leg (approach pose -> parked pose) is at most this long.
-APPROACH_SECOND_REACH = 8.0
-#: Reeds-Shepp candidates from the car to each approach pose.
-APPROACH_CANDIDATES = 2
-
-
-def approach_paths(pose, goal, radius, reach: float, static_map, car, margin):
-    """First legs to the approach poses whose whole two-leg path (car -> approach pose -> goal,
-    shortest Reeds-Shepp path for the second leg) is statically clear and at most ``reach``
-    metres: ``(Candidates [m k], clear bool[m k])``, the length being the total."""
-    off = jnp.asarray(APPROACH_OFFSETS, jnp.float32)
-    cs, sn = jnp.cos(goal[2]), jnp.sin(goal[2])
-    stage = jnp.stack([goal[0] + off[:, 0] * cs - off[:, 1] * sn, goal[1] + off[:, 0] * sn + off[:, 1] * cs,
-                       jnp.full(off.shape[0], goal[2])], -1)                          # [m, 3]
-    m, k = off.shape[0], APPROACH_CANDIDATES
-
-    def clear_from(starts, paths, n):
-        samples = reeds_shepp.sample_paths_jax(starts, paths.types, paths.lengths, radius, CHECK_STEP, n)
-        feet = car.footprint(samples.pose[..., 0], samples.pose[..., 1], samples.pose[..., 2])
-        return ~jnp.any(static_map.hits(feet, margin) & samples.mask, axis=-1)
-
-    second = reeds_shepp.candidate_paths_jax(stage, goal, radius, 1)                   # [m, 1, ...]
-    second_ok = (second.valid[:, 0] & (second.length[:, 0] <= APPROACH_SECOND_REACH)
-                 & clear_from(stage[:, None], second, reeds_shepp.n_samples_for(APPROACH_SECOND_REACH, CHECK_STEP))[:, 0])
-    first = reeds_shepp.candidate_paths_jax(pose, stage, radius, k)                    # [m, k, ...]
-    total = first.length + second.length[:, :1]
-    ok = first.valid & (total <= reach) & second_ok[:, None]
-    ok = ok & clear_from(pose, first, reeds_shepp.n_samples_for(reach, CHECK_STEP))
-    length = jnp.where(ok, total, jnp.inf).reshape(-1)
-    order = jnp.argsort(length, stable=True)            # the shortest clear two-leg path first
-    flat = lambda a: a.reshape((m * k,) + a.shape[2:])[order]
-    paths = reeds_shepp.Candidates(types=flat(first.types), lengths=flat(first.lengths), length=length[order],
-                                   valid=flat(first.valid))
-    return paths, flat(ok)
 
 
 def _search(params, state, repeat: int) -> FinishPlan:
@@ -248,19 +197,6 @@ def _search(params, state, repeat: int) -> FinishPlan:
         detours, detour_clear = jax.lax.cond(jnp.any(clear), direct_only, with_detours, None)
         cand, clear = _concat(cand, detours), jnp.concatenate([clear, detour_clear])
 
-    if params.finish_approach > 0.0:  # still no path clear: through an approach pose beside the spot
-        def with_approach(_):
-            return approach_paths(pose, goal, radius, params.finish_approach, static_map, car, params.finish_margin)
-
-        def skip(_):
-            shapes = jax.eval_shape(with_approach, None)
-            unused, clear_none = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
-            return unused._replace(length=jnp.full_like(unused.length, jnp.inf)), clear_none
-
-        stuck = state.info["backed_off_before"]
-        approach, approach_clear = jax.lax.cond(jnp.any(clear) | ~stuck, skip, with_approach, None)
-        cand, clear = _concat(cand, approach), jnp.concatenate([clear, approach_clear])
-
     n_steps = params.finish_steps
     max_curvature = jnp.tan(car.max_steer) / car.wheelbase
     pick = jnp.argmax(clear)                     # the shortest statically clear path
@@ -288,5 +224,4 @@ def _search(params, state, repeat: int) -> FinishPlan:
 
 
 __all__ = ["FINISHES", "RADIUS_SCALE", "CHECK_STEP", "PEDESTRIAN_MARGIN", "NEAREST_CANDIDATES", "DETOUR_CANDIDATES",
-           "APPROACH_OFFSETS", "APPROACH_SECOND_REACH", "APPROACH_CANDIDATES", "FinishPlan", "control_steps",
-           "parked_pose", "nearest_parked_pose", "detour_paths", "approach_paths", "plan_finish"]
+           "FinishPlan", "control_steps", "parked_pose", "nearest_parked_pose", "detour_paths", "plan_finish"]

@@ -94,9 +94,7 @@ def test_a_pedestrian_in_the_way_stops_the_shot_and_one_that_yields_does_not(tmp
 def test_bad_finish_options_are_refused():
     for kw, word in ((dict(finish="rs"), "finish must be one of"), (dict(finish_reach=0.0), "finish_reach"),
                      (dict(finish_margin=-0.1), "finish_margin"), (dict(finish_candidates=0), "finish_candidates"),
-                     (dict(finish_detour=-1.0), "finish_detour"), (dict(finish_detour=8.0), "finish_detour"),
-                     (dict(finish_approach=-1.0), "finish_approach"), (dict(finish_approach=float("nan")), "finish_approach"),
-                     (dict(finish_approach=41.0), "finish_approach"), (dict(finish_approach=20.0), "shield_recover")):
+                     (dict(finish_detour=-1.0), "finish_detour"), (dict(finish_detour=8.0), "finish_detour")):
         with pytest.raises(ValueError, match=word):
             jaxpark.make("perpendicular", **kw)
 
@@ -162,8 +160,8 @@ def test_training_with_the_finish_stores_the_finish_s_actions():
     assert jnp.allclose(rows_off["action"], uniform)
 
 
-def _near_spot_states(env, n, seed=0, far=6.0):
-    """Lots of ``env`` with the car put 1-``far`` m from its parked pose (random bearing, heading
+def _near_spot_states(env, n, seed=0):
+    """Lots of ``env`` with the car put 1-6 m from its parked pose (random bearing, heading
     within 0.3 rad of the spot's): where the finish searches."""
     import numpy as np
 
@@ -172,7 +170,7 @@ def _near_spot_states(env, n, seed=0, far=6.0):
     for i in range(n):
         s = env.reset(jax.random.key(seed * 1000 + i))
         goal = np.asarray(finish.parked_pose(s.case.car, s.case.spot))
-        d, a = rng.uniform(1.0, far), rng.uniform(-np.pi, np.pi)
+        d, a = rng.uniform(1.0, 6.0), rng.uniform(-np.pi, np.pi)
         v = s.vehicle.replace(x=jnp.float32(goal[0] + d * np.cos(a)), y=jnp.float32(goal[1] + d * np.sin(a)),
                               yaw=jnp.float32(goal[2] + rng.uniform(-0.3, 0.3)))
         out.append(s.replace(vehicle=v))
@@ -390,90 +388,4 @@ def test_a_blocked_car_takes_a_detour_only_when_no_direct_path_is_clear():
             foot = rc.footprint(x, y, yaw)
             assert not any(ref.boxes_overlap(foot, box) for box in boxes)
             assert not ref.box_outside_lot(foot, 20.0, 20.0)
-    assert taken >= 1
-
-
-def test_approach_paths_drive_to_an_approach_pose_then_on_to_the_goal():
-    """Against the NumPy Reeds-Shepp code: in an empty lot every clear candidate's first leg
-    ends at one of the approach poses (``APPROACH_OFFSETS`` in the spot's frame, on its heading),
-    its length is that leg's plus the shortest path from there to the goal, within ``reach``,
-    and the clear ones come shortest first."""
-    from jaxpark import reeds_shepp
-
-    env = jaxpark.make("perpendicular", lidar_noise=0.0, n_rays=8, grid_size=1, finish="reeds_shepp")
-    s = env.reset(jax.random.key(3))
-    empty = s.case.replace(obstacle_mask=jnp.zeros_like(s.case.obstacle_mask))
-    car, radius = s.case.car, s.case.car.min_turn_radius * finish.RADIUS_SCALE
-    goal = np.asarray(finish.parked_pose(car, s.case.spot), np.float64)
-    offsets = np.asarray(finish.APPROACH_OFFSETS)
-    stages = np.stack([goal[0] + offsets[:, 0] * np.cos(goal[2]) - offsets[:, 1] * np.sin(goal[2]),
-                       goal[1] + offsets[:, 0] * np.sin(goal[2]) + offsets[:, 1] * np.cos(goal[2])], -1)
-    approach = jax.jit(lambda p: finish.approach_paths(p, jnp.asarray(goal, jnp.float32), radius, 20.0,
-                                                       empty.static_map(s.box_trig), car, 0.05))
-    rng = np.random.default_rng(5)
-    for _ in range(6):
-        start = np.array([rng.uniform(6, 14), rng.uniform(7, 13), rng.uniform(-np.pi, np.pi)])
-        paths, clear = approach(jnp.asarray(start, jnp.float32))
-        clear, length = np.asarray(clear), np.asarray(paths.length)
-        assert clear.shape == (len(offsets) * finish.APPROACH_CANDIDATES,) and clear.any()
-        assert np.all(np.diff(length[clear]) >= 0.0) and np.all(length[clear] <= 20.0)
-        assert np.all(np.isinf(length[~clear]))
-        for q in np.flatnonzero(clear):
-            types, lengths = np.asarray(paths.types[q]), np.asarray(paths.lengths[q], np.float64)
-            leg = reeds_shepp.ReedsSheppPath.from_segments(["LSR"[1 - t] for t in types], lengths)
-            end = reeds_shepp.path_end(start, leg, float(radius))
-            which = np.argmin(np.hypot(*(stages - end[:2]).T))
-            np.testing.assert_allclose(end[:2], stages[which], atol=2e-3)
-            assert abs(float(geometry.wrap_angle(end[2] - goal[2]))) < 1e-3
-            second = reeds_shepp.shortest_path(end, goal, float(radius)).length
-            assert float(length[q]) == pytest.approx(np.abs(lengths).sum() + second, abs=2e-3)
-
-
-def test_a_car_with_no_direct_path_takes_a_clear_approach_only_then():
-    """Cars 1-12 m from their parked pose in mixed lots: with ``finish_approach`` the plan is
-    the one without it until the car has backed off, and after that wherever a direct path or a
-    detour is clear; where none is, it is the first leg to an approach pose in some lots, and
-    that leg and the second, from its end to the parked pose, are clear of the lot's map (an
-    independent NumPy check of their samples)."""
-    from jaxpark import reeds_shepp
-    import reference as ref
-
-    env = jaxpark.make("mixed", lidar_noise=0.0, n_rays=8, grid_size=1, finish="reeds_shepp", finish_detour=1.0)
-    plain = env.params
-    approached = plain.replace(finish_approach=20.0, finish_steps=finish.control_steps(20.0, plain.max_accel,
-                                                                                        plain.dt))
-    n_before = plain.finish_candidates + finish.NEAREST_CANDIDATES + 6 * finish.DETOUR_CANDIDATES
-    taken = 0
-    for s in _near_spot_states(env, 40, seed=11, far=12.0):
-        a, before = _plan(plain, s), _plan(approached, s)   # the car has not backed off: no approach
-        assert int(before.candidate) == int(a.candidate)
-        np.testing.assert_allclose(before.actions, a.actions, atol=1e-5)
-        s = s.replace(info={**s.info, "backed_off_before": jnp.ones((), bool)})
-        b = _plan(approached, s)
-        if bool(a.found):
-            assert int(b.candidate) == int(a.candidate)
-            np.testing.assert_allclose(b.actions, a.actions, atol=1e-5)
-            continue
-        if not bool(b.found):
-            continue
-        assert int(b.candidate) >= n_before
-        taken += 1
-        car, pose = s.case.car, jnp.stack([s.vehicle.x, s.vehicle.y, s.vehicle.yaw])
-        radius = float(car.min_turn_radius * finish.RADIUS_SCALE)
-        goal = finish.parked_pose(car, s.case.spot)
-        c, _ = finish.approach_paths(pose, goal, radius, 20.0, s.case.static_map(s.box_trig), car, plain.finish_margin)
-        q = int(b.candidate) - n_before
-        assert float(c.length[q]) == pytest.approx(float(b.length), abs=1e-4)
-        types, lengths = np.asarray(c.types[q]), np.asarray(c.lengths[q], np.float64)
-        first = reeds_shepp.ReedsSheppPath.from_segments(["LSR"[1 - t] for t in types], lengths)
-        start = np.asarray(pose, np.float64)
-        stage = reeds_shepp.path_end(start, first, radius)
-        second = reeds_shepp.shortest_path(stage, np.asarray(goal, np.float64), radius)
-        rc, boxes = ref.ref_car(car), np.asarray(s.case.obstacles)[np.asarray(s.case.obstacle_mask)]
-        for origin, path in ((start, first), (stage, second)):
-            xs, ys, yaws, _, _ = reeds_shepp.sample_path(origin, path, radius, 0.05)
-            for x, y, yaw in zip(xs, ys, yaws):
-                foot = rc.footprint(x, y, yaw)
-                assert not any(ref.boxes_overlap(foot, box) for box in boxes)
-                assert not ref.box_outside_lot(foot, 20.0, 20.0)
     assert taken >= 1

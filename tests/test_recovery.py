@@ -61,7 +61,7 @@ def _drive(env, case, decisions_n, action=(0.0, 1.0), repeat=3):
         s = observe(step(s), jax.random.key(i))
         rows.append(dict(x=float(s.vehicle.x), shielded=bool(s.info["shielded"]), backed=bool(s.info["backed_off"]),
                          blocked=int(s.info["blocked"]), backing=int(s.info["backing"]),
-                         before=bool(s.info["backed_off_before"]), collision=bool(s.info["collision"])))
+                         collision=bool(s.info["collision"])))
     return rows
 
 
@@ -84,8 +84,6 @@ def test_a_car_held_at_a_box_backs_off_and_comes_back(tmp_path):
     assert backed[:4] == list(range(first, first + 4))  # four decisions in a row
     assert [r["shielded"] for r in rocking[first - 4:first]] == [True] * 4
     assert rocking[first - 1]["backing"] == 4 and rocking[first + 3]["backing"] == 0
-    # info["backed_off_before"] latches at the first back-off, for the rest of the episode
-    assert [r["before"] for r in rocking] == [False] * first + [True] * (len(rocking) - first)
     # backing off moves the car away from the box, by more than the stuck car ever moves
     assert rocking[first - 1]["x"] - rocking[first + 3]["x"] > 0.5
     with pytest.raises(ValueError, match="shield_recover needs shield"):
@@ -98,7 +96,7 @@ def test_off_the_counters_stay_zero(tmp_path):
     case = _toward_box(tmp_path)
     rows = _drive(jaxpark.make("perpendicular", lidar_noise=0.0, shield=True), case, 20)
     assert any(r["shielded"] for r in rows)
-    assert all((r["blocked"], r["backing"], r["backed"], r["before"]) == (0, 0, False, False) for r in rows)
+    assert all((r["blocked"], r["backing"], r["backed"]) == (0, 0, False) for r in rows)
 
 
 def test_the_replay_stores_the_back_off_it_drove(tmp_path):
