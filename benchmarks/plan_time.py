@@ -20,7 +20,7 @@ Methods:
   to ``{method}_mixed``, or the directory given by ``--policy METHOD=DIR``), loaded with
   ``jaxpark.policies.load_policy`` and driven by the one decision loop (deterministic
   actions, the policy's own ``EnvConfig``; no auto-reset) until it parks, collides or runs out of
-  ``max_steps``. The rollout is compiled once first (``compile_s``, reported apart), then every
+  ``max_steps``. The rollout is compiled ahead (``compile_s``, reported apart), then every
   case is timed on its own with ``block_until_ready``. A method whose policy directory is
   missing is skipped with a warning. ``sac`` is the policy on its own (``finish=none``, even for
   a policy trained with the finish) and ``sac+finish`` (``dqn+finish``, ``ddqn+finish``) the same
@@ -195,7 +195,7 @@ def load_learned(policy_dir: str, method: str, max_steps: int | None, finish: bo
 
 def run_learned(method: str, policy, cases: list[Case], seed: int, batched: bool,
                 fallback=None) -> tuple[list[dict], dict]:
-    """Times ``policy`` on each case on its own (after one compiling call, ``compile_s``),
+    """Times ``policy`` on each case on its own (the rollout compiled ahead, ``compile_s``),
     through the planner interface every command uses (:mod:`jaxpark.planners.dispatch`); with
     ``fallback`` (a Hybrid A* ``Planner``) as the hybrid planner."""
     planner = policy_planner(policy, method, seed)

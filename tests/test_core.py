@@ -139,3 +139,30 @@ def test_first_state_and_advance_are_the_reset_and_step_of_a_case(tmp_path):
     stepped = advance(env.params, state, jnp.array([0.0, 1.0]))
     assert float(stepped.vehicle.v) == pytest.approx(0.2) and int(stepped.info["steps"]) == 1
     np.testing.assert_array_equal(np.asarray(stepped.obs), np.asarray(state.obs))   # obs not yet updated
+
+
+def test_rollout_cases_compiles_ahead_and_runs_each_case_once(tmp_path):
+    """Each batch runs exactly once (the rollout is compiled ahead, not run twice to time it):
+    the policy is called as often as when every case is rolled out on its own, and the timing
+    splits compile from run."""
+    env = jaxpark.make("perpendicular", lidar_noise=0.0, max_steps=30)
+    cases = []
+    for i in range(3):
+        (tmp_path / str(i)).mkdir()
+        start = {**casekit.case_dict()["start"], "x": 9.0 + i}
+        cases.append(casekit.load_one(tmp_path / str(i), casekit.case_dict(moving=[], start=start)))
+    calls = []
+
+    def policy(obs):
+        jax.debug.callback(lambda: calls.append(1))
+        return jnp.array([0.0, 0.5])
+
+    alone = 0
+    for i, case in enumerate(cases):
+        decisions.rollout(env.params, policy, case, key=decisions.case_keys(0, 3)[i])
+        alone, calls[:] = alone + len(calls), []
+    timing = {}
+    rows = list(decisions.rollout_cases(env.params, policy, cases, seed=0, batch=1, timing=timing))
+    assert [i for i, _, _ in rows] == [0, 1, 2] and alone > 0
+    assert len(calls) == alone
+    assert timing["compile_s"] > 0.0 and timing["run_s"] > 0.0
