@@ -146,21 +146,19 @@ def test_rollout_cases_compiles_ahead_and_runs_each_case_once(tmp_path):
     the policy is called as often as when every case is rolled out on its own, and the timing
     splits compile from run."""
     env = jaxpark.make("perpendicular", lidar_noise=0.0, max_steps=30)
-    cases = []
-    for i in range(3):
-        (tmp_path / str(i)).mkdir()
-        start = {**casekit.case_dict()["start"], "x": 9.0 + i}
-        cases.append(casekit.load_one(tmp_path / str(i), casekit.case_dict(moving=[], start=start)))
+    start = casekit.case_dict()["start"]
+    cases = [casekit.load_one(tmp_path, casekit.case_dict(moving=[], start={**start, "x": 9.0 + i}), name=f"{i}.json")
+             for i in range(3)]
     calls = []
 
     def policy(obs):
         jax.debug.callback(lambda: calls.append(1))
         return jnp.array([0.0, 0.5])
 
-    alone = 0
-    for i, case in enumerate(cases):
-        decisions.rollout(env.params, policy, case, key=decisions.case_keys(0, 3)[i])
-        alone, calls[:] = alone + len(calls), []
+    for case, key in zip(cases, decisions.case_keys(0, 3)):
+        decisions.rollout(env.params, policy, case, key=key)
+    alone = len(calls)
+    calls.clear()
     timing = {}
     rows = list(decisions.rollout_cases(env.params, policy, cases, seed=0, batch=1, timing=timing))
     assert [i for i, _, _ in rows] == [0, 1, 2] and alone > 0
