@@ -4,7 +4,12 @@ Everything that drives a car through the simulator goes through :func:`drive`: t
 collection (via :mod:`jaxpark.autoreset`), its evaluation (:func:`evaluate_fresh`), the
 demonstration tracker, ``evaluate``, ``plan``, ``render`` and Table II (via
 :func:`run_episode`, :func:`make_rollout` and :func:`rollout_cases`). So a policy is judged
-exactly as it was trained, and ``evaluate --cases F`` and ``plan`` agree case for case.
+exactly as it was trained, and ``evaluate --cases F`` and ``plan`` drive every case with the
+same key through the same loop. They agree case for case up to rounding: a vmapped batch
+(``evaluate``) and one case per call (``plan``) are different XLA programs whose floats may
+differ in the last bits, and a case that parks at the time limit can end either way
+(``sac_mixed`` on ``cases/mixed.json``: mixed-014 parks at step 995 of 1000 one case at a time,
+and times out in the batch of 20).
 
 One *decision*, from a running state::
 

@@ -34,7 +34,8 @@ Methods:
 - ``sac``, ``dqn``, ``ddqn``: the policy in ``--policy DIR`` (``jaxpark.policies.load_policy``)
   driven by the one decision loop (:mod:`jaxpark.planners.dispatch`), compiled once for the
   whole file, case ``i`` with the noise key of ``evaluate`` (so ``plan`` and ``evaluate --cases``
-  agree case for case for the same ``--seed``); ``--set key=value`` overrides fields of the
+  agree case for case for the same ``--seed``, up to rounding: ``plan`` runs one case per call,
+  ``evaluate`` a vmapped batch, see :mod:`jaxpark.decisions`); ``--set key=value`` overrides fields of the
   policy's ``EnvConfig`` (e.g. ``max_steps=500``); ``--finish none|reeds_shepp`` turns the
   Reeds-Shepp finish off or on (default: as the policy was trained).
 - a learned method with ``--fallback hybrid_astar``: the hybrid planner. The policy plans every

@@ -19,6 +19,11 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+# A persistent compilation cache shared by both workers and the commands the tests start (the
+# same program compiled in two processes is compiled once); it starts empty on a fresh clone.
+jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", "build", "jax_cache"))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
 sys.path.insert(0, os.path.dirname(__file__))
 
 import jaxpark  # noqa: E402

@@ -3,7 +3,6 @@ bookkeeping, demo starts, mixed batches, the BC and large-margin losses by hand,
 
 import dataclasses
 import math
-import os
 
 import jax
 import jax.numpy as jnp
@@ -20,9 +19,6 @@ from jaxpark.autoreset import autoreset_step
 from jaxpark.env import EnvConfig, make_params
 from jaxpark.planners.hybrid_astar import HybridAStarConfig, plan
 from jaxpark.vehicle import VehicleState, bicycle_step
-
-jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", "build", "jax_cache"))
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 ENV = EnvConfig(n_rays=8, grid_size=1)
 PARAMS = make_params(ENV)

@@ -26,9 +26,7 @@ import numpy as np
 import pytest
 import yaml
 
-CACHE = os.path.join(os.path.dirname(__file__), "..", "build", "jax_cache")
-jax.config.update("jax_compilation_cache_dir", CACHE)
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+CACHE = jax.config.jax_compilation_cache_dir   # set by conftest.py; the killed runs share it
 
 #: A tiny run: 6 chunks of 64 env steps, a checkpoint after each, an evaluation after every second.
 TINY = {"hidden": [16, 16], "num_envs": 4, "batch_size": 16, "buffer_size": 256, "learning_starts": 32,

@@ -3,7 +3,6 @@ truncation, the replay buffer, the curriculum, checkpoints and resume, one compi
 and a short run that must learn (tiny networks, a trivial reward)."""
 
 import dataclasses
-import os
 
 import chex
 import jax
@@ -20,9 +19,6 @@ from jaxpark.agents import trainer as tr
 from jaxpark.agents.networks import squash_sample
 from jaxpark.config import ConfigError
 from jaxpark.env import EnvConfig, RewardConfig
-
-jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", "build", "jax_cache"))
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 TINY = TrainConfig(hidden=(16, 16), num_envs=4, batch_size=16, buffer_size=256, learning_starts=32, updates_per_step=1,
                    log_every=64, eval_every=64, eval_episodes=4, checkpoint_every=64, total_steps=128,

@@ -11,9 +11,6 @@ import numpy as np
 import pytest
 import yaml
 
-jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", "build", "jax_cache"))
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-
 TINY = {"hidden": [16, 16], "num_envs": 4, "batch_size": 16, "buffer_size": 256, "learning_starts": 32,
         "updates_per_step": 1, "log_every": 64, "eval_every": 64, "eval_episodes": 4, "checkpoint_every": 64,
         "total_steps": 128, "env": {"scenario": "perpendicular", "n_rays": 8, "grid_size": 1, "max_steps": 20},
