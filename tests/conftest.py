@@ -19,8 +19,8 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-# A persistent compilation cache shared by both workers and the commands the tests start (the
-# same program compiled in two processes is compiled once); it starts empty on a fresh clone.
+# A persistent compilation cache shared by both workers and the runs tests/test_faults.py kills
+# (a program compiled in one process is loaded in the others); it starts empty on a fresh clone.
 jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", "build", "jax_cache"))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
