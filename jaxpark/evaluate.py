@@ -7,7 +7,8 @@ the same as ``python -m jaxpark.plan``), ``--batch`` cases per vmapped call. Wit
 ``strict``; with ``--scenario`` the simulator's own success flags are used (add ``--check`` to
 verify those trajectories too). The JSON (DESIGN.md §7) holds ``n, strict_success,
 loose_success, collision_rate, timeout_rate, mean_steps, per_case[{name, strict, loose,
-collision, steps}]`` plus timing (``compile_s``, ``plan_ms_per_case``). ``--set KEY=VALUE`` deploys the policy in a
+collision, steps}]`` plus timing (``compile_s``, ``plan_ms_per_case``); a progress bar of the
+cases done goes to stderr (``--no-progress``: none). ``--set KEY=VALUE`` deploys the policy in a
 changed env (a stronger safety shield, no sensor noise, ...) without retraining; the overrides
 are recorded in the JSON as ``env_overrides`` (applied after the policy's own ``deploy_env``,
 recorded as ``deploy_env``); ``--finish none|reeds_shepp`` turns the
@@ -56,16 +57,20 @@ def _parser():
     p.add_argument("--hybrid-config", metavar="YAML",
                    help="the --fallback's Hybrid A* config (default: configs/hybrid_astar.yaml when present)")
     p.add_argument("--json", default=None, help="write the results here")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
 
-def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256, fallback=None) -> dict:
+def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256, fallback=None,
+             progress: bool = False) -> dict:
     """Results dict (DESIGN.md §7) of ``policy`` (a LoadedPolicy) on a list of cases, with the path
     quality of every case (``jaxpark.trajectory.path_quality``: length, gear shifts, duration,
     largest steering rate) and its summary over successes and failures (``path_quality``).
     ``fallback`` (a :class:`jaxpark.planners.dispatch.Planner`) plans the cases the policy's
-    rollout does not park; its trajectories are always checked."""
+    rollout does not park; its trajectories are always checked. ``progress`` shows a bar of the
+    cases done on stderr (it moves a batch at a time; the first waits for the compilation)."""
     import numpy as np
+    from tqdm import tqdm
 
     from jaxpark.decisions import rollout_cases, trajectory_from_rollout
     from jaxpark.planners.dispatch import with_fallback
@@ -77,6 +82,8 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256,
                                                   strict_speed=ec.strict_speed, loose_distance=ec.loose_distance,
                                                   loose_yaw_deg=ec.loose_yaw_deg)
     runs = rollout_cases(policy.env_params(), policy.act, cases, policy.action_repeat, seed, batch, timing)
+    runs = tqdm(runs, total=len(cases), desc=f"{policy.method} rollouts", unit="case", file=sys.stderr,
+                disable=not progress)
     for index, case, one in runs:
         entry = {"name": case.name or f"case-{index:03d}", "strict": bool(one["success"]), "loose": bool(one["loose_success"]),
                  "collision": bool(one["collision"]), "steps": int(one["steps"])}
@@ -176,7 +183,8 @@ def main(argv=None) -> int:
             fallback = hybrid_astar_planner(args.hybrid_config)
         except (ConfigError, ValueError) as e:
             return _fail(e)
-    result = evaluate(policy, cases, seed=args.seed, check=check, batch=args.batch, fallback=fallback)
+    result = evaluate(policy, cases, seed=args.seed, check=check, batch=args.batch, fallback=fallback,
+                      progress=not args.no_progress)
     result["source"] = args.cases or f"{args.scenario} x {args.episodes} (seed {args.seed})"
     if getattr(policy, "deploy_env", ()):   # the policy's own deployment overrides, applied before --set
         result["deploy_env"] = list(policy.deploy_env)

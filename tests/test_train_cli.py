@@ -168,19 +168,22 @@ def test_averaged_actor_ships_beside_the_online_one(run_dir, tmp_path):
     assert not np.allclose(avg.act(obs), online.act(obs))    # two different actors
 
 
-def test_evaluate_json(run_dir, tmp_path):
+def test_evaluate_json(run_dir, tmp_path, capsys):
     import jaxpark
     from jaxpark import evaluate
     policy = str(run_dir / "out" / "policy")
     js = tmp_path / "eval.json"
     assert evaluate.main(["--policy", policy, "--scenario", "perpendicular", "--episodes", "3", "--json", str(js)]) == 0
+    bar = capsys.readouterr().err                  # the progress bar, on stderr by default
+    assert "sac rollouts: 100%" in bar and "3/3" in bar
     res = json.loads(js.read_text())
     for key in ("n", "strict_success", "loose_success", "collision_rate", "timeout_rate", "mean_steps", "per_case"):
         assert key in res
     assert res["n"] == 3 and set(res["per_case"][0]) >= {"name", "strict", "loose", "collision", "steps"}
     cases = tmp_path / "cases.json"
     jaxpark.save_cases(cases, jaxpark.sample_cases("perpendicular", 2, seed=5))
-    assert evaluate.main(["--policy", policy, "--cases", str(cases), "--json", str(js)]) == 0
+    assert evaluate.main(["--policy", policy, "--cases", str(cases), "--json", str(js), "--no-progress"]) == 0
+    assert "rollouts" not in capsys.readouterr().err
     res = json.loads(js.read_text())
     assert res["n"] == 2 and res["checked"] and res["per_case"][0]["name"] == "perp-000"
     timeouts = [not c["strict"] and not c["collision"] and c["steps"] >= 20 for c in res["per_case"]]
