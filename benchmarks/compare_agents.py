@@ -86,8 +86,7 @@ def evaluate_one(policy_dir: str, scenario: str, episodes: int, seed: int) -> di
     if ec.scenario != scenario:
         print(f"note: {policy_dir} was trained on {ec.scenario}, evaluated on {scenario}", file=sys.stderr)
     cases = sample_cases(scenario, episodes, seed=seed, car=policy.env_params().car, lot=(ec.lot_width, ec.lot_height))
-    # batch <= n: evaluate() mis-pads its keys when n < batch (n = 200 with the default batch 256).
-    res = evaluate(policy, cases, seed=seed, check=False, batch=min(256, len(cases)))
+    res = evaluate(policy, cases, seed=seed, check=False)
     res.pop("per_case")
     return res
 
