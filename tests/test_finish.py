@@ -27,6 +27,7 @@ def _env(**kw):
 # Compiled once for every test (params are an argument, the lots have one capacity).
 _plan = jax.jit(lambda params, s: finish.plan_finish(params, s, 2))
 _run = jax.jit(lambda params, s: decisions.run_episode(params, STAND_STILL, s, 2, 300))
+_detours = jax.jit(lambda pose, goal, radius: finish.detour_paths(pose, goal, radius, 1.0))   # 1 m detours
 
 
 def _state(tmp_path, env, obstacles=None, moving=None):
@@ -329,11 +330,10 @@ def test_detour_paths_drive_the_detour_first_and_end_at_the_goal():
 
     rng = np.random.default_rng(4)
     radius = 4.0
-    detours = jax.jit(lambda a, b: finish.detour_paths(a, b, radius, 1.0))
     for _ in range(20):
         start = rng.uniform([-6, -6, -np.pi], [6, 6, np.pi])
         goal = np.array([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
-        c = detours(jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32))
+        c = _detours(jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32), jnp.float32(radius))
         assert c.types.shape == (6 * finish.DETOUR_CANDIDATES, 5) and bool(c.valid.any())
         length = np.asarray(c.length)
         assert np.all(np.diff(length[np.isfinite(length)]) >= 0.0)
@@ -377,7 +377,7 @@ def test_a_blocked_car_takes_a_detour_only_when_no_direct_path_is_clear():
         taken += 1
         car, pose = s.case.car, jnp.stack([s.vehicle.x, s.vehicle.y, s.vehicle.yaw])
         radius = car.min_turn_radius * finish.RADIUS_SCALE
-        c = finish.detour_paths(pose, finish.parked_pose(car, s.case.spot), radius, 1.0)
+        c = _detours(pose, finish.parked_pose(car, s.case.spot), radius)
         q = int(b.candidate) - n_direct
         assert float(c.length[q]) == pytest.approx(float(b.length), abs=1e-4)
         types, lengths = np.asarray(c.types[q]), np.asarray(c.lengths[q], np.float64)

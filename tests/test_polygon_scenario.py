@@ -114,19 +114,17 @@ def test_env_resets_and_steps_compiling_once():
     @jax.jit
     @chex.assert_max_traces(n=1)
     def rollout(keys, actions):
-        states = jax.vmap(env.reset)(keys)
+        first = jax.vmap(env.reset)(keys)
         def body(states, action):
             states = jax.vmap(jaxpark.step, in_axes=(None, 0, 0))(env.params, states, action)
             return states, (states.done, states.info["collision"])
-        return jax.lax.scan(body, states, actions)
+        return first, *jax.lax.scan(body, first, actions)
 
     actions = jax.random.uniform(jax.random.key(1), (40, n, 2), minval=-1.0, maxval=1.0)
-    keys = jax.random.split(jax.random.key(0), n)
-    first = jax.vmap(env.reset)(keys)
+    first, states, (done, collision) = rollout(jax.random.split(jax.random.key(0), n), actions)
     assert not bool(jnp.any(first.info["collision"]))
     assert np.all(np.isfinite(np.asarray(first.obs)))
-    states, (done, collision) = rollout(keys, actions)
-    states, _ = rollout(jax.random.split(jax.random.key(2), n), actions)   # no retrace
+    _, states, _ = rollout(jax.random.split(jax.random.key(2), n), actions)   # no retrace
     assert np.all(np.isfinite(np.asarray(states.obs)))
     assert bool(np.any(np.asarray(collision)))   # random driving hits things (polygons or walls)
 

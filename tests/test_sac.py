@@ -199,11 +199,19 @@ def test_n_step_returns_against_episodes():
         rb.sample_n_step(buf, jax.random.PRNGKey(0), 4, n, 5, gamma)
 
 
-def test_n_step_targets_train_and_bad_values_raise():
-    cfg = dataclasses.replace(TINY, n_step=3)
+def test_n_step_targets_over_repeated_actions_train_and_bad_values_raise():
+    """3-step returns over decisions of ``action_repeat = 2`` env steps (one run checks both, one
+    compilation): a collection step is ``num_envs`` decisions of two env steps each, so the step
+    counter and the chunk length count env steps and episodes end in half the decisions; a
+    replay row sums up to 3 decisions' rewards, discounted ``gamma ** m`` per decision."""
+    cfg = dataclasses.replace(TINY, n_step=3, action_repeat=2)
     trainer = tr.make_trainer(cfg)
+    assert trainer.iters_per_chunk == 64 // (4 * 2)
     ts = trainer.init(jax.random.PRNGKey(0))
-    ts, metrics = trainer.train_chunk(ts, trainer.iters_per_chunk)
+    ts, _ = trainer.train_chunk(ts, trainer.iters_per_chunk)
+    assert int(ts.step) == 64 and int(ts.buffer.size) == 32
+    steps = np.asarray(ts.env_states.info["steps"])
+    assert np.all((steps % 2 == 0) | np.asarray(ts.env_states.done)) and steps.max() > 0
     ts, metrics = trainer.train_chunk(ts, trainer.iters_per_chunk)
     assert np.isfinite(float(metrics["critic_loss"])) and float(metrics["critic_loss"]) > 0.0
     batch = tr.mixed_batch(cfg, ts.buffer, None, jax.random.PRNGKey(1), ts.step)
@@ -214,6 +222,9 @@ def test_n_step_targets_train_and_bad_values_raise():
         tr.make_trainer(dataclasses.replace(TINY, n_step=0))
     with pytest.raises(ValueError, match="multiple of num_envs"):
         tr.make_trainer(dataclasses.replace(TINY, n_step=2, buffer_size=250))
+    for key, value in (("action_repeat", 0), ("num_envs", 0), ("gamma", 1.5)):
+        with pytest.raises(ValueError, match=key):
+            tr.make_trainer(dataclasses.replace(TINY, **{key: value}))
 
 
 def test_walk_start_is_free_and_near_the_spot():
@@ -309,22 +320,6 @@ def test_short_run_learns_to_drive_toward_the_spot():
     Measured 2026-12-16: -0.03 m before, 1.61 m after 9 600 env steps (2 400 gradient steps, seeded)."""
     before, after = returns_before_and_after_a_chunk(LEARN)
     assert abs(before) < 0.2 and after > 1.0, (before, after)
-
-
-def test_action_repeat_counts_env_steps_and_bad_values_raise():
-    """With ``action_repeat = 2`` a collection step is ``num_envs`` decisions of two env steps each:
-    the step counter and the chunk length count env steps, and episodes end in half the decisions."""
-    cfg = dataclasses.replace(TINY, action_repeat=2)
-    trainer = tr.make_trainer(cfg)
-    assert trainer.iters_per_chunk == 64 // (4 * 2)
-    ts = trainer.init(jax.random.PRNGKey(0))
-    ts, _ = trainer.train_chunk(ts, trainer.iters_per_chunk)
-    assert int(ts.step) == 64 and int(ts.buffer.size) == 32
-    steps = np.asarray(ts.env_states.info["steps"])
-    assert np.all((steps % 2 == 0) | np.asarray(ts.env_states.done)) and steps.max() > 0
-    for key, value in (("action_repeat", 0), ("num_envs", 0), ("gamma", 1.5)):
-        with pytest.raises(ValueError, match=key):
-            tr.make_trainer(dataclasses.replace(TINY, **{key: value}))
 
 
 def returns_before_and_after_a_chunk(config):
