@@ -90,11 +90,13 @@ def hit_classes(case, rows, scenario: str, dt: float) -> list[str]:
 
 def diagnose(policy, cases, scenario: str, seed: int = 123, batch: int = 256) -> list[dict]:
     """One row per case: outcome, what was hit, speed (m/s), time (s) and spot distance (m)."""
-    from jaxpark.decisions import rollout_cases
+    from jaxpark.decisions import policy_runner, rollout_cases
 
     dt = float(policy.env_config.dt)
     out = []
-    for index, case, one in rollout_cases(policy.env_params(), policy.act, cases, policy.action_repeat, seed, batch):
+    fn, weights = policy_runner(policy)
+    for index, case, one in rollout_cases(policy.env_params(), fn, cases, policy.action_repeat, seed, batch,
+                                          policy_params=weights):
         k = int(one["steps"])
         center = np.asarray(case.car.footprint(one["x"][k], one["y"][k], one["yaw"][k]))[:2]
         spot_dist = float(np.hypot(*(center - np.asarray(case.spot)[:2])))

@@ -43,13 +43,11 @@ position and heading errors, and ``per_case`` records. The JSON (``--json``) fol
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import importlib
 import json
 import os
 import platform
 import sys
-import types
 import warnings
 from typing import Sequence
 
@@ -61,7 +59,7 @@ import jaxpark
 from jaxpark.cases import Case
 from jaxpark.config import ConfigError, apply_overrides
 from jaxpark.planners.dispatch import fallback_planner, hybrid_astar_planner, policy_planner
-from jaxpark.decisions import rollout_cases
+from jaxpark.decisions import policy_runner, rollout_cases
 from jaxpark.trajectory import Trajectory, check_trajectory, path_quality, quality_summary
 
 LEARNED = ("sac", "dqn", "ddqn")
@@ -183,13 +181,11 @@ def load_learned(policy_dir: str, method: str, max_steps: int | None, finish: bo
     then the ``env_set`` overrides, e.g. ``shield_map=true``; deployed with the Reeds-Shepp
     finish when ``finish``, without it otherwise)."""
     policy = _policies_module().load_policy(policy_dir)
-    policy = policy.with_env([*env_set, "finish=reeds_shepp" if finish else "finish=none"])
+    steps = [f"max_steps={int(max_steps)}"] if max_steps else []
+    policy = policy.with_env([*env_set, "finish=reeds_shepp" if finish else "finish=none", *steps])
     got = getattr(policy, "method", method)
     if got != method:
         warnings.warn(f"{policy_dir} holds a {got!r} policy, benchmarked under {method!r}")
-    if max_steps:
-        config = dataclasses.replace(policy.env_config, max_steps=int(max_steps))
-        policy = types.SimpleNamespace(method=got, env_config=config, act=policy.act, action_repeat=policy.action_repeat)
     return policy
 
 
@@ -220,7 +216,9 @@ def run_batched(policy, cases: list[Case], seed: int) -> dict:
     """All ``cases`` in one vmapped jitted rollout: compile, then one timed call."""
     timing: dict = {}
     params = jaxpark.make_params(policy.env_config)
-    rows = [r for _, _, r in rollout_cases(params, policy.act, cases, policy.action_repeat, seed, len(cases), timing)]
+    fn, weights = policy_runner(policy)
+    rows = [r for _, _, r in rollout_cases(params, fn, cases, policy.action_repeat, seed, len(cases), timing,
+                                           policy_params=weights)]
     wall = timing["run_s"]
     return {"n": len(cases), "compile_s": timing["compile_s"], "wall_s": wall, "cases_per_s": len(cases) / wall,
             "env_strict_success": float(np.mean([r["success"] for r in rows])),

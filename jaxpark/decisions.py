@@ -226,9 +226,13 @@ def evaluate_fresh(params: EnvParams, policy: Callable, repeat: int, n_episodes:
 # Cases: a policy ``obs -> action`` driven on given lots.
 
 def make_rollout(params: EnvParams, policy: Callable, max_steps: int | None = None, action_repeat: int = 1) -> Callable:
-    """A jitted ``(case, key) -> rows`` that drives ``policy`` (``obs f32[D] -> action f32[2]``,
-    traceable) on ``case`` (:func:`jaxpark.env.reset_to` with ``key``) until the episode ends or
-    ``max_steps`` steps, without auto-reset, one decision every ``action_repeat`` (static) steps.
+    """A jitted ``(case, key, policy_params=None) -> rows`` that drives ``policy`` on ``case``
+    (:func:`jaxpark.env.reset_to` with ``key``) until the episode ends or ``max_steps`` steps,
+    without auto-reset, one decision every ``action_repeat`` (static) steps. ``policy`` is
+    ``obs f32[D] -> action f32[2]`` (traceable), or ``(policy_params, obs) -> action`` when
+    ``policy_params`` (a pytree, e.g. a loaded policy's weights) is passed: the weights are then an
+    argument of the compiled program rather than constants in it, so policies of one network in
+    one env config run the same program (JAX's persistent compilation cache serves the next one).
 
     Returns a dict of arrays: ``x, y, yaw, v, steer`` (``f32[max_steps + 1]``, the start first,
     valid up to index ``steps``), ``success``, ``collision``, ``loose_success``, ``steps``.
@@ -238,14 +242,24 @@ def make_rollout(params: EnvParams, policy: Callable, max_steps: int | None = No
     if repeat < 1:
         raise ValueError(f"action_repeat must be >= 1, got {action_repeat}")
 
-    def run(case: Case, key):
-        episode = run_episode(params, lambda s: policy(s.obs), reset_to(params, case, key), repeat, max_steps,
-                              poses=True)
+    def run(case: Case, key, policy_params=None):
+        act = (lambda s: policy(s.obs)) if policy_params is None else (lambda s: policy(policy_params, s.obs))
+        episode = run_episode(params, act, reset_to(params, case, key), repeat, max_steps, poses=True)
         info = episode.final.info
         return {**{f: episode.poses[:, i] for i, f in enumerate(POSE_FIELDS)}, "success": info["success"],
                 "collision": info["collision"], "loose_success": info["loose_success"], "steps": info["steps"]}
 
     return jax.jit(run)
+
+
+def policy_runner(policy) -> tuple[Callable, Any]:
+    """``(fn, policy_params)`` that drive ``policy`` (anything with ``act(obs)``) through
+    :func:`rollout_cases`: a loaded policy's ``apply`` and weights (:class:`jaxpark.policies.
+    LoadedPolicy`), so its weights are an argument of the compiled rollout; otherwise
+    ``(policy.act, None)``."""
+    if callable(getattr(policy, "apply", None)) and getattr(policy, "params", None) is not None:
+        return policy.apply, policy.params
+    return policy.act, None
 
 
 def trajectory_from_rollout(rows: dict, dt: float, method: str, time_s: float = 0.0) -> Trajectory:
@@ -275,24 +289,28 @@ def case_keys(seed: int, n: int):
     return jax.random.split(jax.random.PRNGKey(seed), n)
 
 
-def _vmap_lots(fn: Callable, n: int) -> Callable:
-    """``jax.vmap(fn)`` over ``n`` lots; for one lot ``fn`` itself under a leading axis of 1, so
-    that its ``lax.cond`` branches stay real branches (the finish's search, the shield) instead
-    of both running, as they do under ``vmap``."""
+def _vmap_lots(fn: Callable, n: int, shared: int = 0) -> Callable:
+    """``jax.vmap(fn)`` over ``n`` lots, its last ``shared`` arguments the same for every lot; for
+    one lot ``fn`` itself under a leading axis of 1, so that its ``lax.cond`` branches stay real
+    branches (the finish's search, the shield) instead of both running, as they do under ``vmap``."""
     if n > 1:
-        return jax.vmap(fn)
+        return lambda *args: jax.vmap(fn, in_axes=(0,) * (len(args) - shared) + (None,) * shared)(*args)
 
     def one_lot(*args):
-        return jax.tree_util.tree_map(lambda x: x[None], fn(*jax.tree_util.tree_map(lambda x: x[0], args)))
+        lots, rest = args[:len(args) - shared], args[len(args) - shared:]
+        one = fn(*jax.tree_util.tree_map(lambda x: x[0], lots), *rest)
+        return jax.tree_util.tree_map(lambda x: x[None], one)
 
     return one_lot
 
 
 def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], action_repeat: int = 1, seed: int = 0,
-                  batch: int = 256, timing: dict | None = None, mesh=None) -> Iterator[tuple[int, Case, dict]]:
+                  batch: int = 256, timing: dict | None = None, mesh=None,
+                  policy_params=None) -> Iterator[tuple[int, Case, dict]]:
     """Yields ``(index, case, rows)`` for every case: ``rows`` is the case's :func:`make_rollout`
     output (NumPy) plus ``time_s`` (the warm wall time of its batch, divided among its cases),
-    with the key of :func:`case_keys`. Cases run ``batch`` at a time in one vmapped call (the
+    with the key of :func:`case_keys`; ``policy`` and ``policy_params`` as in
+    :func:`make_rollout` (:func:`policy_runner` gives both for a loaded policy). Cases run ``batch`` at a time in one vmapped call (the
     last batch padded, so one shape compiles; ``batch=1`` times every case on its own, without
     ``vmap``, so its ``lax.cond`` branches are real and a case pays only for its own), split
     over the devices of ``mesh`` (default: all local ones, :func:`jaxpark.sharding.local_mesh`;
@@ -312,8 +330,9 @@ def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], ac
     keys = case_keys(seed, len(cases))
     n_dev = sharding.mesh_size(mesh)
     size = -(-min(batch, len(cases)) // n_dev) * n_dev
-    rollout_lots = _vmap_lots(make_rollout(params, policy, action_repeat=action_repeat), size // n_dev)
-    runner = jax.jit(sharding.over_lots(rollout_lots, mesh))
+    run = make_rollout(params, policy, action_repeat=action_repeat)
+    rollout_lots = _vmap_lots(lambda case, key, weights: run(case, key, weights), size // n_dev, shared=1)
+    runner = jax.jit(sharding.over_lots(rollout_lots, mesh, replicated=(2,)))
     compiled, compile_s, run_s = None, 0.0, 0.0
     for lo in range(0, len(cases), size):
         chunk = cases[lo:lo + size]
@@ -323,10 +342,10 @@ def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], ac
         stacked, chunk_keys = sharding.put_lots((stacked, chunk_keys), mesh)
         if compiled is None:             # traced and compiled ahead of the first batch, timed apart
             t = time.perf_counter()
-            compiled = runner.lower(stacked, chunk_keys).compile()
+            compiled = runner.lower(stacked, chunk_keys, policy_params).compile()
             compile_s = time.perf_counter() - t
         t = time.perf_counter()
-        rows = jax.block_until_ready(compiled(stacked, chunk_keys))
+        rows = jax.block_until_ready(compiled(stacked, chunk_keys, policy_params))
         elapsed = time.perf_counter() - t
         run_s += elapsed
         if timing is not None:
@@ -337,5 +356,5 @@ def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], ac
 
 
 __all__ = ["POSE_FIELDS", "shielded_action", "drive", "drive_recorded", "decision_key", "Episode", "run_episode",
-           "summarize", "evaluate_fresh", "make_rollout", "trajectory_from_rollout", "rollout", "case_keys",
-           "rollout_cases"]
+           "summarize", "evaluate_fresh", "make_rollout", "policy_runner", "trajectory_from_rollout", "rollout",
+           "case_keys", "rollout_cases"]

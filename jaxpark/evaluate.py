@@ -72,7 +72,7 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256,
     import numpy as np
     from tqdm import tqdm
 
-    from jaxpark.decisions import rollout_cases, trajectory_from_rollout
+    from jaxpark.decisions import policy_runner, rollout_cases, trajectory_from_rollout
     from jaxpark.planners.dispatch import with_fallback
     from jaxpark.trajectory import check_trajectory, path_quality, quality_summary
 
@@ -81,7 +81,8 @@ def evaluate(policy, cases, seed: int = 0, check: bool = True, batch: int = 256,
     judge = lambda case, traj: check_trajectory(case, traj, max_speed=ec.max_speed, strict_yaw_deg=ec.strict_yaw_deg,
                                                   strict_speed=ec.strict_speed, loose_distance=ec.loose_distance,
                                                   loose_yaw_deg=ec.loose_yaw_deg)
-    runs = rollout_cases(policy.env_params(), policy.act, cases, policy.action_repeat, seed, batch, timing)
+    fn, weights = policy_runner(policy)
+    runs = rollout_cases(policy.env_params(), fn, cases, policy.action_repeat, seed, batch, timing, policy_params=weights)
     runs = tqdm(runs, total=len(cases), desc=f"{policy.method} rollouts", unit="case", file=sys.stderr,
                 disable=not progress)
     for index, case, one in runs:

@@ -54,6 +54,12 @@ class LoadedPolicy:
 
     __call__ = act
 
+    def apply(self, params, obs):
+        """:meth:`act` with the weights passed in (``params``: a pytree like ``self.params``):
+        how the rollouts of :mod:`jaxpark.decisions` call a policy, so its weights are an argument
+        of the compiled program (:func:`jaxpark.decisions.policy_runner`)."""
+        return self._act(params, jnp.asarray(obs, jnp.float32))
+
     @property
     def action_repeat(self) -> int:
         """The policy's decision interval in env steps: hold each action this many ``dt`` steps

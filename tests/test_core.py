@@ -7,6 +7,8 @@
 - ``run_episode``'s records are the states it drove through.
 """
 
+import types
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -164,3 +166,29 @@ def test_rollout_cases_compiles_ahead_and_runs_each_case_once(tmp_path):
     assert [i for i, _, _ in rows] == [0, 1, 2] and alone > 0
     assert len(calls) == alone
     assert timing["compile_s"] > 0.0 and timing["run_s"] > 0.0
+
+
+def test_a_policy_s_weights_are_an_argument_of_its_rollout(tmp_path):
+    """With ``policy_params`` the weights are an argument of the compiled rollout, not constants
+    in it: the same program drives any weights (one trace, the same lowered text, so the
+    persistent cache serves the next policy of that network), and the trajectory is bit for bit
+    the one of the policy with its weights closed over."""
+    env = jaxpark.make("perpendicular", lidar_noise=0.0, max_steps=30)
+    cases = [casekit.load_one(tmp_path, casekit.case_dict(moving=[]))] * 2
+    net = lambda w, obs: jnp.tanh(w["a"] @ obs[:4] + w["b"])           # noqa: E731
+    weights = [{"a": jax.random.normal(jax.random.key(i), (2, 4)), "b": jnp.full((2,), 0.5)} for i in range(2)]
+    keys = decisions.case_keys(0, 2)
+    run = decisions.make_rollout(env.params, chex.assert_max_traces(net, n=1), action_repeat=2)
+    mine = [jax.device_get(run(cases[0], keys[0], w)) for w in weights]    # one trace for both
+    assert not np.array_equal(mine[0]["x"], mine[1]["x"])
+    closed = decisions.make_rollout(env.params, lambda obs: net(weights[0], obs), action_repeat=2)(cases[0], keys[0])
+    chex.assert_trees_all_equal(mine[0], jax.device_get(closed))
+    texts = [decisions.make_rollout(env.params, net, action_repeat=2).lower(cases[0], keys[0], w).as_text()
+             for w in weights]
+    assert texts[0] == texts[1]
+    one_by_one = [rows for _, _, rows in decisions.rollout_cases(env.params, net, cases, 2, seed=0, batch=1,
+                                                                 policy_params=weights[0])]
+    np.testing.assert_array_equal(one_by_one[0]["x"], mine[0]["x"])
+    # a loaded policy is driven by its network and weights, anything else by its act
+    assert decisions.policy_runner(types.SimpleNamespace(act=len, apply=net, params=weights[0])) == (net, weights[0])
+    assert decisions.policy_runner(types.SimpleNamespace(act=len)) == (len, None)

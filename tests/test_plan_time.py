@@ -17,6 +17,7 @@ import types
 
 import jax.numpy as jnp
 import pytest
+import yaml
 
 import jaxpark
 from casekit import case_dict, write
@@ -44,7 +45,8 @@ class StandInPolicy:
         """As jaxpark.policies.Policy.with_env, for the ``finish=...`` the benchmark sets."""
         import dataclasses
         out = StandInPolicy(self.method)
-        out.env_config = dataclasses.replace(self.env_config, **dict(o.split("=", 1) for o in overrides))
+        out.env_config = dataclasses.replace(self.env_config, **{k: yaml.safe_load(v) for k, v in
+                                                                 (o.split("=", 1) for o in overrides)})
         return out
 
 

@@ -3,8 +3,11 @@
 The recorded numbers are the README's "strict on 20 case files" column (``python -m
 jaxpark.evaluate --policy policies/X --cases cases/S.json``, seed 12345): a change to the
 simulator, the decision loop, the shield or the policy loader that moves a single case shows
-here. Each policy costs one compilation of its rollout (~10 s). That each policy also acts bit
-for bit as before is tests/test_policy_actions.py.
+here. A policy's weights are an argument of its rollout, so policies of one network deployed in
+one env config share a compiled program (the suite's compilation cache serves one of
+`sac_perpendicular` and `sac_parallel` the program of the other, and each `dqn_*` that of its
+`ddqn_*`): 10-30 s to compile a rollout, 2-8 s to trace and load one. That each policy also acts bit for bit as before is
+tests/test_policy_actions.py.
 """
 
 import os

@@ -85,7 +85,7 @@ def policy_planner(policy, method: str | None = None, seed: int = 0, batch: int 
     cases per call (1: every case timed on its own)."""
     from jaxpark.config import to_dict
     from jaxpark.env import make_params
-    from jaxpark.decisions import rollout_cases, trajectory_from_rollout
+    from jaxpark.decisions import policy_runner, rollout_cases, trajectory_from_rollout
 
     method = method or getattr(policy, "method", "policy")
     params = make_params(policy.env_config)
@@ -93,7 +93,9 @@ def policy_planner(policy, method: str | None = None, seed: int = 0, batch: int 
 
     def run(planner: Planner, cases: list[Case]) -> Iterator[Trajectory]:
         timing: dict = {}
-        for _, _, rows in rollout_cases(params, policy.act, cases, policy.action_repeat, seed, batch, timing):
+        fn, weights = policy_runner(policy)
+        for _, _, rows in rollout_cases(params, fn, cases, policy.action_repeat, seed, batch, timing,
+                                        policy_params=weights):
             planner.compile_s = timing.get("compile_s", 0.0)
             yield trajectory_from_rollout(rows, dt, method, float(rows["time_s"]))
 
