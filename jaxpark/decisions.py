@@ -310,13 +310,14 @@ def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], ac
     """Yields ``(index, case, rows)`` for every case: ``rows`` is the case's :func:`make_rollout`
     output (NumPy) plus ``time_s`` (the warm wall time of its batch, divided among its cases),
     with the key of :func:`case_keys`; ``policy`` and ``policy_params`` as in
-    :func:`make_rollout` (:func:`policy_runner` gives both for a loaded policy). Cases run ``batch`` at a time in one vmapped call (the
-    last batch padded, so one shape compiles; ``batch=1`` times every case on its own, without
-    ``vmap``, so its ``lax.cond`` branches are real and a case pays only for its own), split
-    over the devices of ``mesh`` (default: all local ones, :func:`jaxpark.sharding.local_mesh`;
-    a batch is padded to a multiple of their number). The rollout is compiled ahead of the first
-    batch, so every batch runs once and warm; ``timing`` receives ``compile_s`` (tracing and
-    compiling) and ``run_s`` (warm seconds in all)."""
+    :func:`make_rollout` (:func:`policy_runner` gives both for a loaded policy). Cases run
+    ``batch`` at a time in one vmapped call (the last batch padded, so one shape compiles;
+    ``batch=1`` times every case on its own, without ``vmap``, so its ``lax.cond`` branches are
+    real and a case pays only for its own), split over the devices of ``mesh`` (default: all
+    local ones, :func:`jaxpark.sharding.local_mesh`; a batch is padded to a multiple of their
+    number, the weights are on every device). The rollout is compiled ahead of the first batch,
+    so every batch runs once and warm; ``timing`` receives ``compile_s`` (tracing and compiling)
+    and ``run_s`` (warm seconds in all)."""
     if batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
     cases = list(cases)
@@ -330,9 +331,9 @@ def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], ac
     keys = case_keys(seed, len(cases))
     n_dev = sharding.mesh_size(mesh)
     size = -(-min(batch, len(cases)) // n_dev) * n_dev
-    run = make_rollout(params, policy, action_repeat=action_repeat)
-    rollout_lots = _vmap_lots(lambda case, key, weights: run(case, key, weights), size // n_dev, shared=1)
+    rollout_lots = _vmap_lots(make_rollout(params, policy, action_repeat=action_repeat), size // n_dev, shared=1)
     runner = jax.jit(sharding.over_lots(rollout_lots, mesh, replicated=(2,)))
+    policy_params = sharding.put_replicated(policy_params, mesh)
     compiled, compile_s, run_s = None, 0.0, 0.0
     for lo in range(0, len(cases), size):
         chunk = cases[lo:lo + size]

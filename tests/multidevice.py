@@ -7,7 +7,10 @@ test asserts on them):
 - ``agreement``: the same config trained on 1 and on 4 devices, chunk by chunk for 104 iterations
   of 4 gradient steps: the losses of every chunk, the final parameters, the episode counters;
 - ``checkpoints`` (with SAC): a run checkpointed on 4 devices and resumed on 1 (and the other way
-  round) against the uninterrupted run on one device.
+  round) against the uninterrupted run on one device;
+- ``rollouts`` (with SAC): the trained policy on 8 fresh lots through
+  :func:`jaxpark.decisions.rollout_cases`, its lots split over the 4 devices (its weights an
+  argument, on every device) and on one device.
 """
 
 from __future__ import annotations
@@ -110,10 +113,32 @@ def checkpoints(trainers: dict) -> dict:
     return out
 
 
+def rollouts(trainers: dict) -> dict:
+    """The trained SAC policy driven on 8 fresh lots, split over 4 devices and on 1."""
+    import jaxpark
+    from jaxpark import decisions
+
+    trainer = trainers[("sac", 1)]
+    ts, _ = _train(trainer, trainer.init(jax.random.PRNGKey(0)), 6)
+    weights = trainer.algo.export(ts.agent)
+    cases = jaxpark.sample_cases("perpendicular", 8, seed=3)
+    runs = {}
+    for n, mesh in ((4, sharding.local_mesh()), (1, sharding.single_device_mesh(sharding.local_mesh()))):
+        rows = [r for _, _, r in decisions.rollout_cases(trainer.params, trainer.algo.policy, cases,
+                                                         trainer.config.action_repeat, seed=0, batch=8, mesh=mesh,
+                                                         policy_params=weights)]
+        runs[n] = {"devices": sharding.mesh_size(mesh), "steps": [int(r["steps"]) for r in rows],
+                   "success": [bool(r["success"]) for r in rows], "x": np.stack([r["x"] for r in rows])}
+    return {"devices": [runs[4]["devices"], runs[1]["devices"]], "steps": [runs[4]["steps"], runs[1]["steps"]],
+            "success": [runs[4]["success"], runs[1]["success"]],
+            "max_x_gap": float(np.max(np.abs(runs[4]["x"] - runs[1]["x"])))}
+
+
 if __name__ == "__main__":
     algos = sys.argv[1:] or ["sac"]
     trainers: dict = {}
     result = {"devices": jax.device_count(), "agreement": agreement(algos, trainers)}
     if "sac" in algos:
         result["checkpoints"] = checkpoints(trainers)
+        result["rollouts"] = rollouts(trainers)
     print(json.dumps(result))

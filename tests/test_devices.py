@@ -63,6 +63,15 @@ def test_checkpoints_move_between_device_counts(four_devices):
         assert r["param_gap"] < 1e-5 and r["buffer_gap"] < 1e-5, (way, r)
 
 
+def test_rollouts_split_over_devices_drive_the_lots_as_one_device_does(four_devices):
+    """``rollout_cases`` over a mesh: each device drives its own lots, the policy's weights on
+    every device, and the lots end as on one device (float summation order only)."""
+    r = four_devices["rollouts"]
+    assert r["devices"] == [4, 1]
+    assert r["steps"][0] == r["steps"][1] and r["success"][0] == r["success"][1]
+    assert r["max_x_gap"] < 1e-4, r
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
