@@ -20,13 +20,19 @@ it imports JAX):
 The commands write their outputs through :mod:`jaxpark.fileio` (whole or absent), so an
 interrupted command leaves no half file. ``python -m jaxpark.train`` handles Ctrl-C itself: it
 stops at the next safe point and saves a checkpoint first.
+
+:func:`run_main` also turns on JAX's persistent compilation cache (:func:`use_compilation_cache`,
+in ``~/.cache/jaxpark/jax``; ``JAXPARK_CACHE_DIR=DIR`` moves it, ``JAXPARK_CACHE_DIR=off`` turns
+it off): a program a command compiled once (a policy's rollout, a training chunk) is loaded
+from disk by the next run instead of compiled again.
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 #: The exit status of a command stopped by Ctrl-C (128 + SIGINT, what shells report).
 EXIT_INTERRUPTED = 130
@@ -88,8 +94,52 @@ def interrupted_early() -> bool:
     return bool(_early["interrupted"])
 
 
+#: The environment variable that moves the commands' compilation cache (``off``: none).
+ENV_CACHE_DIR = "JAXPARK_CACHE_DIR"
+#: Programs that compile faster than this (seconds) are not written to the cache.
+CACHE_MIN_COMPILE_S = 1.0
+
+
+def compilation_cache_dir(environ: Mapping[str, str] | None = None) -> str | None:
+    """The directory the commands keep JAX's compilation cache in: ``$JAXPARK_CACHE_DIR``, by
+    default ``$XDG_CACHE_HOME/jaxpark/jax`` (``~/.cache/jaxpark/jax``); None when the variable
+    is ``off`` (or ``0``, ``false``, ``none``, empty)."""
+    environ = os.environ if environ is None else environ
+    value = environ.get(ENV_CACHE_DIR)
+    if value is not None:
+        return None if value.strip().lower() in ("", "off", "0", "false", "none") else os.path.expanduser(value)
+    home = environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(home, "jaxpark", "jax")
+
+
+def use_compilation_cache(environ: Mapping[str, str] | None = None) -> str | None:
+    """Turns on JAX's persistent compilation cache in :func:`compilation_cache_dir` (programs
+    that took at least ``CACHE_MIN_COMPILE_S`` to compile) and returns the directory; leaves a
+    cache JAX already has alone (``JAX_COMPILATION_CACHE_DIR``, or one set in code) and returns
+    it; None when it is off or its directory cannot be made. The cache is keyed by the
+    program, the compiler options and the versions of JAX and jaxlib, so a stale entry is never
+    loaded; it grows without bound (delete the directory at any time)."""
+    import jax
+
+    current = jax.config.jax_compilation_cache_dir
+    if current:
+        return current
+    path = compilation_cache_dir(environ)
+    if path is None:
+        return None
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return None
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
+    return path
+
+
 def run_main(main: Callable[..., int], name: str, argv: Sequence[str] | None = None) -> int:
-    """``main(argv)``'s status; on ``KeyboardInterrupt`` one line on stderr and 130."""
+    """``main(argv)``'s status, with the compilation cache on (:func:`use_compilation_cache`);
+    on ``KeyboardInterrupt`` one line on stderr and 130."""
+    use_compilation_cache()
     try:
         return main(argv) if argv is not None else main()
     except KeyboardInterrupt:
@@ -119,5 +169,6 @@ def finish_overrides(choice: str) -> list[str]:
     return [] if choice == "policy" else [f"finish={choice}"]
 
 
-__all__ = ["EXIT_INTERRUPTED", "FINISH_CHOICES", "catch_early_interrupts", "interrupted_early", "run_main",
-           "add_finish_argument", "finish_overrides"]
+__all__ = ["EXIT_INTERRUPTED", "FINISH_CHOICES", "ENV_CACHE_DIR", "CACHE_MIN_COMPILE_S", "catch_early_interrupts",
+           "interrupted_early", "compilation_cache_dir", "use_compilation_cache", "run_main", "add_finish_argument",
+           "finish_overrides"]

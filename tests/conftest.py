@@ -21,8 +21,11 @@ import pytest  # noqa: E402
 
 # A persistent compilation cache shared by both workers and the runs tests/test_faults.py kills
 # (a program compiled in one process is loaded in the others); it starts empty on a fresh clone.
-jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", "build", "jax_cache"))
+CACHE_DIR = os.path.join(os.path.dirname(__file__), "..", "build", "jax_cache")
+jax.config.update("jax_compilation_cache_dir", CACHE_DIR)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+# The commands the tests start (python -m jaxpark.X, jaxpark.cli.run_main) use it too, not ~/.cache.
+os.environ["JAXPARK_CACHE_DIR"] = os.path.abspath(CACHE_DIR)
 
 sys.path.insert(0, os.path.dirname(__file__))
 

@@ -382,3 +382,33 @@ def test_failure_modes_names_what_was_hit(run_dir, tmp_path):
     res = json.loads(js.read_text())
     assert res["n"] == 3 and sum(res["outcomes"].values()) == 3 and res["overrides"] == ["shield=true"]
     assert fm.main(["--policy", str(run_dir / "out" / "policy"), "--set", "n_rays=3"]) == 2
+
+
+def test_commands_keep_a_compilation_cache(run_dir, tmp_path):
+    """``python -m jaxpark.X`` turns on JAX's persistent compilation cache: in
+    ``$JAXPARK_CACHE_DIR`` (default ``~/.cache/jaxpark/jax``), none with ``off``, and a cache
+    JAX already has is kept."""
+    from jaxpark import cli
+    assert cli.compilation_cache_dir({"XDG_CACHE_HOME": "/c"}) == os.path.join("/c", "jaxpark", "jax")
+    assert cli.compilation_cache_dir({"HOME": str(tmp_path)}).endswith(os.path.join(".cache", "jaxpark", "jax"))
+    assert cli.compilation_cache_dir({"JAXPARK_CACHE_DIR": "/d", "XDG_CACHE_HOME": "/c"}) == "/d"
+    for off in ("off", "OFF", "0", "false", "none", ""):
+        assert cli.compilation_cache_dir({"JAXPARK_CACHE_DIR": off}) is None
+    before = jax.config.jax_compilation_cache_dir            # the suite's (tests/conftest.py)
+    assert cli.use_compilation_cache({"JAXPARK_CACHE_DIR": str(tmp_path / "x")}) == before
+    assert jax.config.jax_compilation_cache_dir == before and not (tmp_path / "x").exists()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
+    cases = tmp_path / "cases.json"
+    import jaxpark
+    jaxpark.save_cases(cases, jaxpark.sample_cases("perpendicular", 2, seed=5))
+    command = [sys.executable, "-m", "jaxpark.evaluate", "--policy", str(run_dir / "out" / "policy"), "--cases",
+               str(cases), "--no-progress"]
+    done = subprocess.run(command, env={**env, "JAXPARK_CACHE_DIR": str(tmp_path / "cache")}, capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert os.listdir(tmp_path / "cache")                    # the rollout's program, written
+    done = subprocess.run([sys.executable, "-m", "jaxpark.evaluate", "--policy", str(tmp_path), "--cases", str(cases)],
+                          env={**env, "JAXPARK_CACHE_DIR": "off", "XDG_CACHE_HOME": str(tmp_path / "xdg")},
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 2                              # no policy there: refused, and no cache made
+    assert not (tmp_path / "xdg" / "jaxpark").exists()
