@@ -139,8 +139,8 @@ def use_compilation_cache(environ: Mapping[str, str] | None = None) -> str | Non
 def run_main(main: Callable[..., int], name: str, argv: Sequence[str] | None = None) -> int:
     """``main(argv)``'s status, with the compilation cache on (:func:`use_compilation_cache`);
     on ``KeyboardInterrupt`` one line on stderr and 130."""
-    use_compilation_cache()
     try:
+        use_compilation_cache()
         return main(argv) if argv is not None else main()
     except KeyboardInterrupt:
         try:
