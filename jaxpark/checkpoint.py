@@ -114,6 +114,11 @@ def _manifest_checksum(manifest: dict) -> str:
     return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
+def _manifest_bytes(manifest: dict) -> bytes:
+    """The bytes a manifest is saved as (and must still be, byte for byte, when it is read)."""
+    return (json.dumps(manifest, separators=(",", ":")) + "\n").encode()
+
+
 def _orbax_restore(path: str, abstract: Any) -> Any:
     """An old checkpoint's orbax item (zero-size arrays were stored as one-element placeholders)."""
     import orbax.checkpoint as ocp
@@ -204,7 +209,7 @@ class Checkpointer:
             del blob
             manifest = {"format": MANIFEST_FORMAT, "step": step, "record": record or {}, "files": files}
             manifest["checksum"] = _manifest_checksum(manifest)
-            _write_file(os.path.join(tmp, MANIFEST_FILE), (json.dumps(manifest, separators=(",", ":")) + "\n").encode())
+            _write_file(os.path.join(tmp, MANIFEST_FILE), _manifest_bytes(manifest))
             if os.path.lexists(final):
                 shutil.rmtree(final)
             os.rename(tmp, final)
@@ -231,8 +236,9 @@ class Checkpointer:
         if not os.path.exists(path):
             return None
         try:
-            with open(path, encoding="utf-8") as f:
-                manifest = json.load(f)
+            with open(path, "rb") as f:
+                raw = f.read()
+            manifest = json.loads(raw.decode("utf-8"))
         except (OSError, ValueError) as e:
             raise CheckpointError(f"{MANIFEST_FILE} is unreadable ({_reason(e, 80)})") from None
         if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT \
@@ -240,6 +246,8 @@ class Checkpointer:
             raise CheckpointError(f"{MANIFEST_FILE} is unreadable (not a jaxpark checkpoint manifest)")
         if manifest.get("checksum") != _manifest_checksum(manifest):
             raise CheckpointError(f"{MANIFEST_FILE} is corrupt (its checksum does not match its content)")
+        if raw != _manifest_bytes(manifest):   # e.g. a 17th digit changed: the same float, other bytes
+            raise CheckpointError(f"{MANIFEST_FILE} is corrupt (its bytes differ from what was saved)")
         return manifest
 
     def record(self, step: int) -> dict:

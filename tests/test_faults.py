@@ -181,6 +181,19 @@ def test_a_damaged_file_in_any_part_of_a_checkpoint_is_named(reference, tmp_path
     assert len(tried) == 24
 
 
+def test_a_manifest_changed_without_changing_its_content_is_corrupt(reference, tmp_path):
+    """A flipped bit that JSON reads back as the same content (a float's 17th digit, found by a
+    fresh-clone CI run of the test above; here, one more space) still names the manifest."""
+    from jaxpark.checkpoint import MANIFEST_FILE, CheckpointError, Checkpointer
+    shutil.copytree(reference / "checkpoints" / "384", tmp_path / "384")
+    path = tmp_path / "384" / MANIFEST_FILE
+    raw = path.read_bytes()
+    assert json.loads(raw) == json.loads(raw[:-1] + b" \n")
+    path.write_bytes(raw[:-1] + b" \n")
+    with pytest.raises(CheckpointError, match=f"^{MANIFEST_FILE} is corrupt .its bytes differ"):
+        Checkpointer(tmp_path, read_only=True).verify(384)
+
+
 def test_an_old_orbax_checkpoint_still_restores(tmp_path):
     """Checkpoints written by orbax's CheckpointManager (STEP/default, no manifest, zero-size
     arrays as one-element placeholders) restore through orbax."""
