@@ -182,7 +182,8 @@ def load_learned(policy_dir: str, method: str, max_steps: int | None, finish: bo
     finish when ``finish``, without it otherwise)."""
     policy = _policies_module().load_policy(policy_dir)
     steps = [f"max_steps={int(max_steps)}"] if max_steps else []
-    policy = policy.with_env([*env_set, "finish=reeds_shepp" if finish else "finish=none", *steps])
+    finishing = ["finish=reeds_shepp"] if finish else ["finish=none", "guide=0"]   # no finish, no guide to it
+    policy = policy.with_env([*env_set, *finishing, *steps])
     got = getattr(policy, "method", method)
     if got != method:
         warnings.warn(f"{policy_dir} holds a {got!r} policy, benchmarked under {method!r}")

@@ -2,8 +2,9 @@
 # Reeds-Shepp finish in the loop and the paper's two sensors (docs/results.md §12).
 base: sac.yaml
 total_steps: 2758080            # the env steps the shipped policies/sac_mixed reached (18.5 min)
-deploy_env: [shield_map=true, finish_detour=1.0, shield_recover=4]   # deployed: the shield reads the lot's map, the finish
-                                # may detour, a car held by the shield 4 decisions backs off (results §12)
+deploy_env: [shield_map=true, finish_detour=1.0, shield_recover=4, guide=2]   # deployed: the shield reads the lot's
+                                # map, the finish may detour, a car held by the shield 4 decisions backs off, and
+                                # from its second back-off on follows the lattice guide for a while (results §12, §19)
 action_repeat: 3                # one decision every 0.3 s
 n_step: 3                       # 3-step replay targets
 sac:

@@ -163,10 +163,11 @@ def add_finish_argument(parser) -> None:
 
 
 def finish_overrides(choice: str) -> list[str]:
-    """The env overrides (``KEY=VALUE``) that ``--finish choice`` stands for."""
+    """The env overrides (``KEY=VALUE``) that ``--finish choice`` stands for (``none`` also turns
+    off the lattice guide, which drives the car to where the finish takes over)."""
     if choice not in FINISH_CHOICES:
         raise ValueError(f"--finish must be one of {FINISH_CHOICES}, got {choice!r}")
-    return [] if choice == "policy" else [f"finish={choice}"]
+    return {"policy": [], "none": ["finish=none", "guide=0"]}.get(choice, [f"finish={choice}"])
 
 
 __all__ = ["EXIT_INTERRUPTED", "FINISH_CHOICES", "ENV_CACHE_DIR", "CACHE_MIN_COMPILE_S", "catch_early_interrupts",

@@ -38,6 +38,7 @@ from jaxpark import sharding
 from jaxpark.cases import Case, common_capacity, pad_case, stack_cases
 from jaxpark.env import EnvParams, State, advance, observe_state, reset_env, reset_to
 from jaxpark.finish import plan_finish
+from jaxpark.guide import WINDOW as GUIDE_WINDOW, GuideStep, cost_to_go, guide_action
 from jaxpark.pedestrians import Pedestrians
 from jaxpark.shield import back_off, recovery, shield_action
 from jaxpark.trajectory import Trajectory
@@ -83,6 +84,21 @@ def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
     if params.shield_recover:  # a car the shield kept stopping backs off (jaxpark.shield, point 7)
         backed_off = state.info["backing"] > 0
         action = jnp.where(backed_off, back_off(action), action)
+    guided = jnp.zeros((), bool)
+    if params.guide:  # a car that has backed off params.guide times follows the lattice (jaxpark.guide)
+        due = (state.info["backoffs"] >= params.guide) & (state.info["since_backoff"] < GUIDE_WINDOW)
+        if params.guide_lazy:  # one lot, not vmapped: a real branch, so a car never stuck never pays for it
+            ready = state.info["guide_ready"]
+            value = jax.lax.cond(due & ~ready, lambda: cost_to_go(state.case, params.guide_cells, state.box_trig),
+                                 lambda: state.guide)
+            state = state.replace(guide=value, info={**state.info, "guide_ready": ready | due})
+        idle = GuideStep(action=jnp.zeros((2,), jnp.float32), found=jnp.zeros((), bool),
+                         move=jnp.full((), -1, jnp.int32), left=jnp.zeros((), jnp.float32), value=state.guide,
+                         end=jnp.full((), -1, jnp.int32))
+        # a real branch when one lot is driven: a car the guide does not drive does not pay for it
+        move = jax.lax.cond(due, lambda: guide_action(params, state, repeat, due), lambda: idle)
+        guided = due & move.found
+        action = jnp.where(guided, move.action, action)
     if params.finish:  # a clear Reeds-Shepp path to the spot takes the decision over
         plan = plan_finish(params, state, repeat)
         finishing = plan.found
@@ -113,8 +129,20 @@ def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
     if params.shield_recover:
         info["blocked"], info["backing"] = recovery(params.shield_recover, state.info["blocked"],
                                                     state.info["backing"], shielded)
-        info["backed_off"] = backed_off & ~finishing   # where the finish drove, it drove
+        info["backed_off"] = backed_off & ~finishing & ~guided   # where the finish or the guide drove, it drove
+        started = (info["backing"] > 0) & (state.info["backing"] == 0)
+        info["backoffs"] = state.info["backoffs"] + started
+        info["since_backoff"] = jnp.where(started, 0, jnp.minimum(state.info["since_backoff"] + 1, 1 << 20))
+        info["guided"] = guided & ~finishing
+    if params.guide:  # the move being driven, and how much of it is left
+        travelled = jnp.hypot(first.vehicle.x - state.vehicle.x, first.vehicle.y - state.vehicle.y)
+        on_move = guided & ~finishing
+        info["guide_move"] = jnp.where(on_move, move.move, -1).astype(jnp.int32)
+        info["guide_left"] = jnp.where(on_move, move.left - travelled, 0.0).astype(jnp.float32)
+        info["guide_end"] = jnp.where(on_move, move.end, -1).astype(jnp.int32)
     first = first.replace(reward=reward.astype(jnp.float32), info=info)
+    if params.guide:
+        first = first.replace(guide=move.value)
     return first, poses, taken
 
 
@@ -331,6 +359,8 @@ def rollout_cases(params: EnvParams, policy: Callable, cases: Sequence[Case], ac
     keys = case_keys(seed, len(cases))
     n_dev = sharding.mesh_size(mesh)
     size = -(-min(batch, len(cases)) // n_dev) * n_dev
+    if size // n_dev == 1 and params.guide:   # one lot per call: the guide's lattice only where it is due
+        params = params.replace(guide_lazy=True)
     rollout_lots = _vmap_lots(make_rollout(params, policy, action_repeat=action_repeat), size // n_dev, shared=1)
     runner = jax.jit(sharding.over_lots(rollout_lots, mesh, replicated=(2,)))
     policy_params = sharding.put_replicated(policy_params, mesh)

@@ -43,7 +43,11 @@ is. The auto-reset (``jaxpark.step``, ``env.step``, the trainer) is :mod:`jaxpar
 (the Reeds-Shepp finish drove the last decision, :mod:`jaxpark.finish`), ``action``
 (``f32[2]``, what the car drove: the last step's action, of a decision its first step's) and
 the shield's back-off (``EnvConfig.shield_recover``, :func:`jaxpark.shield.recovery`): the
-counters ``blocked`` and ``backing`` and the flag ``backed_off`` (the last decision backed off).
+counters ``blocked`` and ``backing`` and the flag ``backed_off`` (the last decision backed off),
+``backoffs`` (back-offs begun) and ``since_backoff`` (decisions since the last began), and the
+lattice guide's (``EnvConfig.guide``, :mod:`jaxpark.guide`): ``guided`` (the guide drove the
+last decision), ``guide_move``, ``guide_left``, ``guide_end`` and ``guide_ready``. With the guide
+on, ``State.guide`` holds the lot's lattice value ``f32[n, n, 16]``.
 
 Safety shield (``EnvConfig.shield``, off by default): part of the decision loop
 (:func:`jaxpark.decisions.drive`), not of this core. Before each decision it may replace the
@@ -83,6 +87,7 @@ from jaxpark import geometry, scenarios, sensors
 from jaxpark.pedestrians import move_obstacles
 from jaxpark.cases import Case, pad_case
 from jaxpark.finish import FINISHES, control_steps
+from jaxpark.guide import HEADINGS, cells_for, cost_to_go
 from jaxpark.reeds_shepp import shortest_length_jax
 from jaxpark.shield import SUBSTITUTES as SHIELD_SUBSTITUTES, brake_steps_for
 from jaxpark.vehicle import Car, VehicleState, bicycle_step, car_preset, sanitize_action
@@ -148,6 +153,7 @@ class EnvConfig:
     shield_substitute: str = "brake"     # what replaces a blocked action: "brake" or "nearest" safe action
     shield_map: bool = False             # also sweep the lot's map and its predicted pedestrians (what the finish knows)
     shield_recover: int = 0              # > 0: after this many shielded decisions in a row, back off for as many
+    guide: int = 0                       # > 0: after this many back-offs the lattice guide drives (jaxpark.guide)
     # The Reeds-Shepp finish (jaxpark.finish): a checked analytic path to the spot once one is clear.
     finish: str = "none"                 # "none" or "reeds_shepp"
     finish_reach: float = 8.0            # m of Reeds-Shepp path to the parked pose at most
@@ -210,6 +216,9 @@ class EnvParams:
     shield_substitute: str = struct.field(pytree_node=False, default="brake")
     shield_map: bool = struct.field(pytree_node=False, default=False)  # the shield also sweeps the static map
     shield_recover: int = struct.field(pytree_node=False, default=0)    # decisions blocked before a back-off (0: never)
+    guide: int = struct.field(pytree_node=False, default=0)             # back-offs before the lattice guide drives (0: never)
+    guide_cells: int = struct.field(pytree_node=False, default=40)      # lattice cells per side (jaxpark.guide)
+    guide_lazy: bool = struct.field(pytree_node=False, default=False)   # the lattice computed when first due (one lot)
     lidar_reduce: str = struct.field(pytree_node=False, default="subsample")
     rs_shaping: bool = struct.field(pytree_node=False, default=False)  # reward.rs_progress != 0
     track_moving: int = struct.field(pytree_node=False, default=0)
@@ -255,6 +264,14 @@ def make_params(config: EnvConfig) -> EnvParams:
     if config.shield_recover and not config.shield:
         raise ValueError("env config shield_recover needs shield: true (it backs off from what the shield "
                          "blocks); with shield=false set shield_recover=0 too")
+    if config.guide < 0:
+        raise ValueError(f"env config guide must be >= 0 (0: no lattice guide), got {config.guide}")
+    if config.guide and config.finish == "none":
+        raise ValueError("env config guide needs finish: reeds_shepp (the guide drives the car to where the finish "
+                         "takes over); with finish=none set guide=0 too")
+    if config.guide and not config.shield_recover:
+        raise ValueError("env config guide needs shield_recover > 0 (the guide drives after the car has backed "
+                         "off guide times); with shield_recover=0 set guide=0 too")
     if config.shield_map and not config.shield:
         raise ValueError("env config shield_map needs shield: true (the map is a check of the shield)")
     if config.finish not in FINISHES:
@@ -297,6 +314,7 @@ def make_params(config: EnvConfig) -> EnvParams:
         lidar_reduce=config.lidar_reduce, rs_shaping=config.reward.rs_progress != 0.0,
         track_moving=config.track_moving, shield_substitute=config.shield_substitute,
         shield_map=bool(config.shield_map), shield_recover=int(config.shield_recover),
+        guide=int(config.guide), guide_cells=cells_for(max(config.lot_width, config.lot_height)),
         finish=config.finish != "none", finish_reach=float(config.finish_reach),
         finish_candidates=config.finish_candidates, finish_detour=float(config.finish_detour),
         finish_steps=control_steps(config.finish_reach, config.max_accel, config.dt),
@@ -329,7 +347,9 @@ class State:
     ``box_trig`` (``f32[2, N + M]``) caches the cos and sin of the headings of ``case.obstacles``
     then ``moving`` (:func:`box_trig`; a pedestrian keeps its heading), so that the sensors, the
     collision test and the pedestrians do not recompute them on every step; None: computed where
-    needed (the same numbers).
+    needed (the same numbers). ``guide`` (``f32[n, n, 16]``, with ``EnvConfig.guide`` only) is
+    the lot's lattice value (:func:`jaxpark.guide.cost_to_go`), raised where the guided car has
+    been.
     """
 
     vehicle: VehicleState
@@ -341,6 +361,7 @@ class State:
     key: jnp.ndarray
     info: dict[str, Any]
     box_trig: jnp.ndarray | None = None
+    guide: jnp.ndarray | None = None
 
 
 def box_trig(case: Case, moving=None):
@@ -460,9 +481,17 @@ def first_state(params: EnvParams, case: Case, key, speed=0.0, steer=0.0) -> Sta
             "lidar": jnp.zeros((params.scan_rays,), jnp.float32), "nan_actions": jnp.zeros((), jnp.int32),
             "dist": dist, "yaw_error": yaw_error, "rs_dist": reeds_shepp_to_spot(params, case.car, vehicle, case.spot),
             "shielded": false, "finishing": false, "action": jnp.zeros((2,), jnp.float32),
-            "blocked": jnp.zeros((), jnp.int32), "backing": jnp.zeros((), jnp.int32), "backed_off": false}
+            "blocked": jnp.zeros((), jnp.int32), "backing": jnp.zeros((), jnp.int32), "backed_off": false,
+            "backoffs": jnp.zeros((), jnp.int32), "since_backoff": jnp.zeros((), jnp.int32), "guided": false,
+            "guide_move": jnp.full((), -1, jnp.int32), "guide_left": zero, "guide_end": jnp.full((), -1, jnp.int32),
+            "guide_ready": jnp.asarray(not params.guide_lazy)}
+    trig = box_trig(case)
+    value = None
+    if params.guide:  # the lattice's value, or with guide_lazy a placeholder the decision loop fills in
+        n = params.guide_cells
+        value = jnp.full((n, n, HEADINGS), jnp.inf) if params.guide_lazy else cost_to_go(case, n, trig)
     return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
-                 reward=zero, done=false, key=key, info=info, box_trig=box_trig(case))
+                 reward=zero, done=false, key=key, info=info, box_trig=trig, guide=value)
 
 
 def observe_state(params: EnvParams, state: State, key) -> State:

@@ -12,7 +12,8 @@ A policy directory is written by ``python -m jaxpark.train`` (``OUT/policy``, se
 The policy runs in the env it was trained in, with the config's ``deploy_env`` overrides (the
 shipped SAC policies: ``shield_map=true``, the shield also reads the lot's map and predicts its
 pedestrians, and ``finish_detour=1.0``, a blocked finish may first drive 1 m; ``sac_mixed``
-also ``shield_recover=4``, a car the shield holds for 4 decisions backs off);
+also ``shield_recover=4``, a car the shield holds for 4 decisions backs off, and ``guide=2``, from
+its second back-off on the lattice guide drives for a while, :mod:`jaxpark.guide`);
 :meth:`LoadedPolicy.with_env` changes it further.
 """
 

@@ -32,7 +32,7 @@ MAP = {"deploy_env": ["shield_map=true", "finish_detour=1.0"]}
 RETRAINED = {"sac_perpendicular": {"total_steps": 3080192, **FINISH_AND_SHIELD, **GRID, **MAP},
              "sac_parallel": {"total_steps": 3162112, **FINISH_AND_SHIELD, **GRID, **MAP},
              "sac_mixed": {"total_steps": 2758080, "env.finish": "reeds_shepp", **GRID,
-                           "deploy_env": [*MAP["deploy_env"], "shield_recover=4"]}}
+                           "deploy_env": [*MAP["deploy_env"], "shield_recover=4", "guide=2"]}}
 
 
 def _flat(d, prefix=""):
@@ -81,9 +81,11 @@ def test_config_equals_its_recipe_before_the_groups(name):
     # is split over (all: the same run on any number), and the shield's back-off (off in
     # training; sac_mixed deploys with it).
     assert set(new) - set(moved) == {"demos.max_expansions", "env.finish_reach", "env.finish_margin",
-                                     "env.finish_candidates", "env.finish_detour", "env.shield_recover", "devices"} | (
+                                     "env.finish_candidates", "env.finish_detour", "env.shield_recover", "env.guide",
+                                     "devices"} | (
                                          {"env.finish", "env.shield_map", "deploy_env"} - set(retrained))
     assert new["devices"] == 0 and new["env.finish_detour"] == 0.0 and new["env.shield_recover"] == 0
+    assert new["env.guide"] == 0
     assert new["env.finish"] == retrained.get("env.finish", "none")
     assert new["env.shield_map"] == retrained.get("env.shield_map", False)
     assert new["deploy_env"] == retrained.get("deploy_env", [])

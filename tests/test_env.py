@@ -104,7 +104,7 @@ def test_public_surface(perp_env, tmp_path):
 
 STATIC_PARAMS = {"scenario", "n_rays", "grid_size", "max_obstacles", "max_moving", "max_polygons", "max_vertices",
                  "shield", "scan_rays", "shield_scan", "shield_substitute", "shield_map", "shield_recover",
-                 "lidar_reduce", "rs_shaping", "track_moving", "finish", "finish_reach", "finish_candidates",
+                 "guide", "guide_cells", "guide_lazy", "lidar_reduce", "rs_shaping", "track_moving", "finish", "finish_reach", "finish_candidates",
                  "finish_detour", "finish_steps", "brake_steps"}
 
 

@@ -137,7 +137,7 @@ def test_plan_time_set_deploys_the_learned_policies_in_a_changed_env(monkeypatch
     monkeypatch.setitem(sys.modules, "jaxpark.policies", standin)
     plan_time.load_learned("policies/sac_mixed", "sac", None, True, ["shield_map=true"])
     plan_time.load_learned("policies/sac_mixed", "sac", None, False)
-    assert seen == [["shield_map=true", "finish=reeds_shepp"], ["finish=none"]]
+    assert seen == [["shield_map=true", "finish=reeds_shepp"], ["finish=none", "guide=0"]]
     # a bad override is refused before anything runs, naming the key
     for bad, words in ((["--set", "bogus=1"], "unknown key 'bogus'"), (["--set", "shield_map"], "key=value"),
                        (["--set", "shield_margin=-1"], "shield_margin must be >= 0")):

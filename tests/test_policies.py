@@ -58,8 +58,9 @@ def test_shipped_sac_policies_deploy_with_the_map_shield_and_the_detour(name):
     §12-13): the numbers above and in the README are of the shield that also reads the lot's map
     and of the finish that may detour."""
     policy = load_policy(os.path.join(ROOT, "policies", name))
-    back_off = ("shield_recover=4",) if name == "sac_mixed" else ()
+    back_off = ("shield_recover=4", "guide=2") if name == "sac_mixed" else ()
     assert policy.deploy_env == policy.train_config.deploy_env == ("shield_map=true", "finish_detour=1.0", *back_off)
     assert policy.env_config.shield_map and not policy.train_config.env.shield_map
     assert policy.env_config.finish_detour == 1.0 and policy.train_config.env.finish_detour == 0.0
     assert policy.env_config.shield_recover == (4 if back_off else 0) and policy.train_config.env.shield_recover == 0
+    assert policy.env_config.guide == (2 if back_off else 0) and policy.train_config.env.guide == 0

@@ -196,6 +196,9 @@ def train_config_problems(config: TrainConfig) -> list[str]:
     if config.n_step > 1 and config.num_envs >= 1 and config.buffer_size % config.num_envs:
         bad.append(f"buffer_size ({config.buffer_size}) must be a multiple of num_envs ({config.num_envs}) "
                    f"for n_step > 1: a lot's transitions sit num_envs rows apart")
+    if config.env.guide:  # every auto-reset would compute a lattice for every lot (jaxpark.guide)
+        bad.append(f"env.guide must be 0 in training (a deployment option: put guide={config.env.guide} in "
+                   f"deploy_env), got {config.env.guide!r}")
     try:
         deployed_env(config)
     except ValueError as e:
