@@ -56,6 +56,7 @@ import numpy as np
 import jax
 
 import jaxpark
+from jaxpark.cli import finish_overrides
 from jaxpark.cases import Case
 from jaxpark.config import ConfigError, apply_overrides
 from jaxpark.planners.dispatch import fallback_planner, hybrid_astar_planner, policy_planner
@@ -182,8 +183,7 @@ def load_learned(policy_dir: str, method: str, max_steps: int | None, finish: bo
     finish when ``finish``, without it otherwise)."""
     policy = _policies_module().load_policy(policy_dir)
     steps = [f"max_steps={int(max_steps)}"] if max_steps else []
-    finishing = ["finish=reeds_shepp"] if finish else ["finish=none", "guide=0"]   # no finish, no guide to it
-    policy = policy.with_env([*env_set, *finishing, *steps])
+    policy = policy.with_env([*env_set, *finish_overrides("reeds_shepp" if finish else "none"), *steps])
     got = getattr(policy, "method", method)
     if got != method:
         warnings.warn(f"{policy_dir} holds a {got!r} policy, benchmarked under {method!r}")

@@ -38,7 +38,7 @@ from jaxpark import sharding
 from jaxpark.cases import Case, common_capacity, pad_case, stack_cases
 from jaxpark.env import EnvParams, State, advance, observe_state, reset_env, reset_to
 from jaxpark.finish import plan_finish
-from jaxpark.guide import WINDOW as GUIDE_WINDOW, GuideStep, cost_to_go, guide_action
+from jaxpark.guide import guide_decision, guide_record
 from jaxpark.pedestrians import Pedestrians
 from jaxpark.shield import back_off, recovery, shield_action
 from jaxpark.trajectory import Trajectory
@@ -85,19 +85,9 @@ def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
         backed_off = state.info["backing"] > 0
         action = jnp.where(backed_off, back_off(action), action)
     guided = jnp.zeros((), bool)
-    if params.guide:  # a car that has backed off params.guide times follows the lattice (jaxpark.guide)
-        due = (state.info["backoffs"] >= params.guide) & (state.info["since_backoff"] < GUIDE_WINDOW)
-        if params.guide_lazy:  # one lot, not vmapped: a real branch, so a car never stuck never pays for it
-            ready = state.info["guide_ready"]
-            value = jax.lax.cond(due & ~ready, lambda: cost_to_go(state.case, params.guide_cells, state.box_trig),
-                                 lambda: state.guide)
-            state = state.replace(guide=value, info={**state.info, "guide_ready": ready | due})
-        idle = GuideStep(action=jnp.zeros((2,), jnp.float32), found=jnp.zeros((), bool),
-                         move=jnp.full((), -1, jnp.int32), left=jnp.zeros((), jnp.float32), value=state.guide,
-                         end=jnp.full((), -1, jnp.int32))
-        # a real branch when one lot is driven: a car the guide does not drive does not pay for it
-        move = jax.lax.cond(due, lambda: guide_action(params, state, repeat, due), lambda: idle)
-        guided = due & move.found
+    if params.guide:  # from its params.guide-th back-off on, the car follows the lattice for a while (jaxpark.guide)
+        state, move = guide_decision(params, state, repeat)
+        guided = move.found
         action = jnp.where(guided, move.action, action)
     if params.finish:  # a clear Reeds-Shepp path to the spot takes the decision over
         plan = plan_finish(params, state, repeat)
@@ -132,17 +122,11 @@ def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
         info["backed_off"] = backed_off & ~finishing & ~guided   # where the finish or the guide drove, it drove
         started = (info["backing"] > 0) & (state.info["backing"] == 0)
         info["backoffs"] = state.info["backoffs"] + started
-        info["since_backoff"] = jnp.where(started, 0, jnp.minimum(state.info["since_backoff"] + 1, 1 << 20))
-        info["guided"] = guided & ~finishing
-    if params.guide:  # the move being driven, and how much of it is left
-        travelled = jnp.hypot(first.vehicle.x - state.vehicle.x, first.vehicle.y - state.vehicle.y)
-        on_move = guided & ~finishing
-        info["guide_move"] = jnp.where(on_move, move.move, -1).astype(jnp.int32)
-        info["guide_left"] = jnp.where(on_move, move.left - travelled, 0.0).astype(jnp.float32)
-        info["guide_end"] = jnp.where(on_move, move.end, -1).astype(jnp.int32)
-    first = first.replace(reward=reward.astype(jnp.float32), info=info)
-    if params.guide:
+        info["since_backoff"] = jnp.where(started, 0, state.info["since_backoff"] + 1)
+    if params.guide:  # the move being driven, how much of it is left, the lattice as the guide raised it
+        info.update(guide_record(move, state, first, guided & ~finishing))
         first = first.replace(guide=move.value)
+    first = first.replace(reward=reward.astype(jnp.float32), info=info)
     return first, poses, taken
 
 

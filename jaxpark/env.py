@@ -44,10 +44,10 @@ is. The auto-reset (``jaxpark.step``, ``env.step``, the trainer) is :mod:`jaxpar
 (``f32[2]``, what the car drove: the last step's action, of a decision its first step's) and
 the shield's back-off (``EnvConfig.shield_recover``, :func:`jaxpark.shield.recovery`): the
 counters ``blocked`` and ``backing`` and the flag ``backed_off`` (the last decision backed off),
-``backoffs`` (back-offs begun) and ``since_backoff`` (decisions since the last began), and the
-lattice guide's (``EnvConfig.guide``, :mod:`jaxpark.guide`): ``guided`` (the guide drove the
-last decision), ``guide_move``, ``guide_left``, ``guide_end`` and ``guide_ready``. With the guide
-on, ``State.guide`` holds the lot's lattice value ``f32[n, n, 16]``.
+``backoffs`` (back-offs begun) and ``since_backoff`` (decisions since the last began). With the
+lattice guide on (``EnvConfig.guide``, :mod:`jaxpark.guide`) also ``guided`` (the guide drove
+the last decision), ``guide_move``, ``guide_left``, ``guide_end`` and ``guide_ready``, and
+``State.guide`` holds the lot's lattice value ``f32[n, n, 16]``.
 
 Safety shield (``EnvConfig.shield``, off by default): part of the decision loop
 (:func:`jaxpark.decisions.drive`), not of this core. Before each decision it may replace the
@@ -87,7 +87,7 @@ from jaxpark import geometry, scenarios, sensors
 from jaxpark.pedestrians import move_obstacles
 from jaxpark.cases import Case, pad_case
 from jaxpark.finish import FINISHES, control_steps
-from jaxpark.guide import HEADINGS, cells_for, cost_to_go
+from jaxpark.guide import HEADINGS, cells_for, cost_to_go, initial_info as initial_guide_info
 from jaxpark.reeds_shepp import shortest_length_jax
 from jaxpark.shield import SUBSTITUTES as SHIELD_SUBSTITUTES, brake_steps_for
 from jaxpark.vehicle import Car, VehicleState, bicycle_step, car_preset, sanitize_action
@@ -482,14 +482,13 @@ def first_state(params: EnvParams, case: Case, key, speed=0.0, steer=0.0) -> Sta
             "dist": dist, "yaw_error": yaw_error, "rs_dist": reeds_shepp_to_spot(params, case.car, vehicle, case.spot),
             "shielded": false, "finishing": false, "action": jnp.zeros((2,), jnp.float32),
             "blocked": jnp.zeros((), jnp.int32), "backing": jnp.zeros((), jnp.int32), "backed_off": false,
-            "backoffs": jnp.zeros((), jnp.int32), "since_backoff": jnp.zeros((), jnp.int32), "guided": false,
-            "guide_move": jnp.full((), -1, jnp.int32), "guide_left": zero, "guide_end": jnp.full((), -1, jnp.int32),
-            "guide_ready": jnp.asarray(not params.guide_lazy)}
+            "backoffs": jnp.zeros((), jnp.int32), "since_backoff": jnp.zeros((), jnp.int32)}
     trig = box_trig(case)
     value = None
     if params.guide:  # the lattice's value, or with guide_lazy a placeholder the decision loop fills in
         n = params.guide_cells
         value = jnp.full((n, n, HEADINGS), jnp.inf) if params.guide_lazy else cost_to_go(case, n, trig)
+        info.update(initial_guide_info(params.guide_lazy))
     return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
                  reward=zero, done=false, key=key, info=info, box_trig=trig, guide=value)
 

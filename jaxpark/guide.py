@@ -58,9 +58,6 @@ GEAR_COST = 2.0
 TERMINAL = 6.0
 #: The free states nearest the parked pose whose shortest Reeds-Shepp path is checked as goals.
 GOALS = 256
-#: Shortest Reeds-Shepp paths checked from each goal state, and the longest taken (m; the finish's reach).
-GOAL_CANDIDATES = 1
-GOAL_REACH = 8.0
 #: m by which the footprint is grown along a goal's path (the finish's own margin and a little).
 GOAL_MARGIN = 0.08
 #: Decisions after the start of each back-off during which the guide drives (then the policy again).
@@ -137,21 +134,20 @@ def free_states(case, n: int, box_trig=None):
 
 
 def _clear_goals(case, poses, rs, goal, radius, box_trig):
-    """``f32[n, n, H]``: at the ``GOALS`` states nearest the parked pose by Reeds-Shepp length (at
-    most ``TERMINAL`` m), the length of the shortest of their ``GOAL_CANDIDATES`` shortest paths
-    (at most ``GOAL_REACH`` m) that is clear of the static map (the footprint grown by
-    ``GOAL_MARGIN``, every ``CHECK_STEP`` m); ``inf`` elsewhere."""
+    """``f32[n, n, H]``: the shortest path's length at the ``GOALS`` states nearest the parked
+    pose by Reeds-Shepp length ``rs`` (at most ``TERMINAL`` m) whose shortest path is clear of the static map (the
+    footprint grown by ``GOAL_MARGIN``, every ``CHECK_STEP`` m), ``inf`` elsewhere."""
     flat_rs = rs.reshape(-1)
     neg, index = jax.lax.top_k(-flat_rs, GOALS)
     starts = poses.reshape(-1, 3)[index]
-    paths = jax.vmap(lambda p: reeds_shepp.candidate_paths_jax(p, goal, radius, GOAL_CANDIDATES))(starts)
+    paths = jax.vmap(lambda p: reeds_shepp.candidate_paths_jax(p, goal, radius, 1))(starts)
     samples = reeds_shepp.sample_paths_jax(starts[:, None], paths.types, paths.lengths, radius, CHECK_STEP,
-                                           reeds_shepp.n_samples_for(GOAL_REACH, CHECK_STEP))
+                                           reeds_shepp.n_samples_for(TERMINAL, CHECK_STEP))
     feet = case.car.footprint(samples.pose[..., 0], samples.pose[..., 1], samples.pose[..., 2])
-    hits = jnp.any(case.static_map(box_trig).hits(feet, GOAL_MARGIN) & samples.mask, axis=-1)     # [GOALS, k]
-    ok = paths.valid & ~hits & (paths.length <= GOAL_REACH) & (-neg[:, None] <= TERMINAL)
-    length = jnp.min(jnp.where(ok, paths.length, jnp.inf), axis=-1)
-    return jnp.full(flat_rs.shape, jnp.inf).at[index].set(length).reshape(rs.shape)
+    hits = jnp.any(case.static_map(box_trig).hits(feet, GOAL_MARGIN) & samples.mask, axis=-1)[:, 0]
+    ok = paths.valid[:, 0] & ~hits & (-neg <= TERMINAL)
+    cost = jnp.where(ok, paths.length[:, 0], jnp.inf)
+    return jnp.full(flat_rs.shape, jnp.inf).at[index].set(cost).reshape(rs.shape)
 
 
 class Lattice(NamedTuple):
@@ -219,8 +215,9 @@ def value_at(case, value, x, y, yaw):
 
 class GuideStep(NamedTuple):
     """What :func:`guide_action` chose: ``action`` ``f32[2]``, ``found`` (a move of finite
-    value is clear), ``move`` (its index in ``MOVES``) and ``left`` (m of it still to drive
-    before the guide chooses again)."""
+    value is clear), ``move`` (its index in ``MOVES``), ``left`` (m of it still to drive before
+    the guide chooses again), ``value`` (the lattice value after the choice) and ``end`` (the
+    flat index of the state the move is to end in, ``-1`` none)."""
 
     action: jnp.ndarray
     found: jnp.ndarray
@@ -228,6 +225,47 @@ class GuideStep(NamedTuple):
     left: jnp.ndarray
     value: jnp.ndarray
     end: jnp.ndarray
+
+    @classmethod
+    def idle(cls, value) -> "GuideStep":
+        """No move: the guide does not drive, the lattice ``value`` unchanged."""
+        return cls(action=jnp.zeros((2,), jnp.float32), found=jnp.zeros((), bool), move=jnp.full((), -1, jnp.int32),
+                   left=jnp.zeros((), jnp.float32), value=value, end=jnp.full((), -1, jnp.int32))
+
+
+def initial_info(lazy: bool) -> dict:
+    """The guide's entries of a fresh episode's ``info``: no move, and the lattice ready unless
+    it is computed ``lazy`` (when first due)."""
+    return {"guided": jnp.zeros((), bool), "guide_move": jnp.full((), -1, jnp.int32),
+            "guide_left": jnp.zeros((), jnp.float32), "guide_end": jnp.full((), -1, jnp.int32),
+            "guide_ready": jnp.asarray(not lazy)}
+
+
+def guide_decision(params, state, repeat: int):
+    """``(state, step)`` for one decision from ``state``: the guide is due from the car's
+    ``params.guide``-th back-off on, for ``WINDOW`` decisions after the start of each; ``step``
+    is :func:`guide_action`'s move (``found`` only where due) or :meth:`GuideStep.idle`. With
+    ``params.guide_lazy`` (one lot, not vmapped) the lattice is computed when first due and
+    ``state`` carries it from then on. Both are real ``lax.cond`` branches when one lot is
+    driven, so a car the guide does not drive does not pay for it."""
+    info = state.info
+    due = (info["backoffs"] >= params.guide) & (info["since_backoff"] < WINDOW)
+    if params.guide_lazy:
+        ready = info["guide_ready"]
+        value = jax.lax.cond(due & ~ready, lambda: cost_to_go(state.case, params.guide_cells, state.box_trig),
+                             lambda: state.guide)
+        state = state.replace(guide=value, info={**info, "guide_ready": ready | due})
+    step = jax.lax.cond(due, lambda: guide_action(params, state, repeat, due), lambda: GuideStep.idle(state.guide))
+    return state, step._replace(found=due & step.found)
+
+
+def guide_record(step: GuideStep, before, after, drove) -> dict:
+    """The guide's ``info`` entries after a decision from ``before`` to ``after`` in which it
+    ``drove`` (``bool[]``: it was due, found a move and the finish did not take over)."""
+    travelled = jnp.hypot(after.vehicle.x - before.vehicle.x, after.vehicle.y - before.vehicle.y)
+    return {"guided": drove, "guide_move": jnp.where(drove, step.move, -1).astype(jnp.int32),
+            "guide_left": jnp.where(drove, step.left - travelled, 0.0).astype(jnp.float32),
+            "guide_end": jnp.where(drove, step.end, -1).astype(jnp.int32)}
 
 
 def _blocked(state, feet, tight=False):
