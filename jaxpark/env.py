@@ -46,7 +46,8 @@ the shield's back-off (``EnvConfig.shield_recover``, :func:`jaxpark.shield.recov
 counters ``blocked`` and ``backing`` and the flag ``backed_off`` (the last decision backed off),
 ``backoffs`` (back-offs begun) and ``since_backoff`` (decisions since the last began). With the
 lattice guide on (``EnvConfig.guide``, :mod:`jaxpark.guide`) also ``guided`` (the guide drove
-the last decision), ``guide_move``, ``guide_left``, ``guide_end`` and ``guide_ready``, and
+the last decision), ``guide_move``, ``guide_left``, ``guide_end``, ``guide_ready`` and the
+stall's ``best_rs`` (m), ``no_progress`` and ``since_stall`` (decisions), and
 ``State.guide`` holds the lot's lattice value ``f32[n, n, 16]``.
 
 Safety shield (``EnvConfig.shield``, off by default): part of the decision loop
@@ -153,7 +154,7 @@ class EnvConfig:
     shield_substitute: str = "brake"     # what replaces a blocked action: "brake" or "nearest" safe action
     shield_map: bool = False             # also sweep the lot's map and its predicted pedestrians (what the finish knows)
     shield_recover: int = 0              # > 0: after this many shielded decisions in a row, back off for as many
-    guide: int = 0                       # > 0: after this many back-offs the lattice guide drives (jaxpark.guide)
+    guide: int = 0                       # > 0: after this many back-offs, or a stall, the lattice guide drives (jaxpark.guide)
     # The Reeds-Shepp finish (jaxpark.finish): a checked analytic path to the spot once one is clear.
     finish: str = "none"                 # "none" or "reeds_shepp"
     finish_reach: float = 8.0            # m of Reeds-Shepp path to the parked pose at most
@@ -488,7 +489,7 @@ def first_state(params: EnvParams, case: Case, key, speed=0.0, steer=0.0) -> Sta
     if params.guide:  # the lattice's value, or with guide_lazy a placeholder the decision loop fills in
         n = params.guide_cells
         value = jnp.full((n, n, HEADINGS), jnp.inf) if params.guide_lazy else cost_to_go(case, n, trig)
-        info.update(initial_guide_info(params.guide_lazy))
+        info.update(initial_guide_info(params.guide_lazy, info["rs_dist"]))
     return State(vehicle=vehicle, case=case, moving=case.moving, obs=jnp.zeros((params.obs_dim,), jnp.float32),
                  reward=zero, done=false, key=key, info=info, box_trig=trig, guide=value)
 

@@ -3,7 +3,11 @@
 A car that the shield holds and the back-off frees (:mod:`jaxpark.shield`, point 7) often
 drives back into the same block: the policy does not know the way round a row of parked cars.
 With ``EnvConfig.guide = G``, from the ``G``-th back-off on, the car follows a search for the
-``WINDOW`` decisions after the start of each back-off, then the policy drives again. The finish
+``WINDOW`` decisions after the start of each back-off, then the policy drives again. A car that
+wanders or stands still without ever being held (no back-off) is caught by its lack of
+progress: when its Reeds-Shepp distance to the parked pose has not fallen by ``PROGRESS`` m for
+``STALL_DECISIONS`` decisions, it has stalled, and the guide drives it for ``WINDOW`` decisions
+too (``info["since_stall"]``). The finish
 still takes over wherever a clear Reeds-Shepp path exists, the shield still judges every
 action; the guide replaces the policy's action in between (``info["guided"]``).
 
@@ -62,6 +66,11 @@ GOALS = 256
 GOAL_MARGIN = 0.08
 #: Decisions after the start of each back-off during which the guide drives (then the policy again).
 WINDOW = 30
+#: A car whose Reeds-Shepp distance to the parked pose has not fallen by ``PROGRESS`` m for
+#: ``STALL_DECISIONS`` decisions (the finish not driving) has stalled: the guide drives it for
+#: ``WINDOW`` decisions too, back-offs or not.
+STALL_DECISIONS = 45
+PROGRESS = 1.0
 #: m/s: the speed at which the guide drives its moves.
 SPEED = 1.0
 #: Poses along a followed move checked against the static map (every ~0.2 m of it).
@@ -233,12 +242,14 @@ class GuideStep(NamedTuple):
                    left=jnp.zeros((), jnp.float32), value=value, end=jnp.full((), -1, jnp.int32))
 
 
-def initial_info(lazy: bool) -> dict:
-    """The guide's entries of a fresh episode's ``info``: no move, and the lattice ready unless
-    it is computed ``lazy`` (when first due)."""
+def initial_info(lazy: bool, rs_dist) -> dict:
+    """The guide's entries of a fresh episode's ``info`` for a car ``rs_dist`` m of Reeds-Shepp
+    path from the parked pose: no move, no stall, and the lattice ready unless it is computed
+    ``lazy`` (when first due)."""
     return {"guided": jnp.zeros((), bool), "guide_move": jnp.full((), -1, jnp.int32),
             "guide_left": jnp.zeros((), jnp.float32), "guide_end": jnp.full((), -1, jnp.int32),
-            "guide_ready": jnp.asarray(not lazy)}
+            "guide_ready": jnp.asarray(not lazy), "best_rs": jnp.asarray(rs_dist, jnp.float32),
+            "no_progress": jnp.zeros((), jnp.int32), "since_stall": jnp.full((), WINDOW, jnp.int32)}
 
 
 def guide_decision(params, state, repeat: int):
@@ -249,7 +260,7 @@ def guide_decision(params, state, repeat: int):
     ``state`` carries it from then on. Both are real ``lax.cond`` branches when one lot is
     driven, so a car the guide does not drive does not pay for it."""
     info = state.info
-    due = (info["backoffs"] >= params.guide) & (info["since_backoff"] < WINDOW)
+    due = ((info["backoffs"] >= params.guide) & (info["since_backoff"] < WINDOW)) | (info["since_stall"] < WINDOW)
     if params.guide_lazy:
         ready = info["guide_ready"]
         value = jax.lax.cond(due & ~ready, lambda: cost_to_go(state.case, params.guide_cells, state.box_trig),
@@ -259,11 +270,20 @@ def guide_decision(params, state, repeat: int):
     return state, step._replace(found=due & step.found)
 
 
-def guide_record(step: GuideStep, before, after, drove) -> dict:
+def guide_record(step: GuideStep, before, after, drove, finishing) -> dict:
     """The guide's ``info`` entries after a decision from ``before`` to ``after`` in which it
-    ``drove`` (``bool[]``: it was due, found a move and the finish did not take over)."""
+    ``drove`` (``bool[]``: it was due, found a move and the finish did not take over) or the
+    finish drove (``finishing``): the move, and whether the car has stalled."""
     travelled = jnp.hypot(after.vehicle.x - before.vehicle.x, after.vehicle.y - before.vehicle.y)
-    return {"guided": drove, "guide_move": jnp.where(drove, step.move, -1).astype(jnp.int32),
+    info = before.info
+    rs = after.info["rs_dist"]
+    progress = (rs < info["best_rs"] - PROGRESS) | finishing
+    waited = jnp.where(progress, 0, info["no_progress"] + 1)
+    stalled = waited >= STALL_DECISIONS
+    stall = {"best_rs": jnp.where(progress | stalled, rs, info["best_rs"]).astype(jnp.float32),
+             "no_progress": jnp.where(stalled, 0, waited).astype(jnp.int32),
+             "since_stall": jnp.where(stalled, 0, jnp.minimum(info["since_stall"] + 1, WINDOW)).astype(jnp.int32)}
+    return {**stall, "guided": drove, "guide_move": jnp.where(drove, step.move, -1).astype(jnp.int32),
             "guide_left": jnp.where(drove, step.left - travelled, 0.0).astype(jnp.float32),
             "guide_end": jnp.where(drove, step.end, -1).astype(jnp.int32)}
 

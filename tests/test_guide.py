@@ -112,11 +112,11 @@ ENV = dict(lidar_noise=0.0, shield=True, shield_map=True, shield_substitute="nea
            shield_recover=4, finish="reeds_shepp", finish_detour=1.0)
 
 
-def _run(params, case):
-    """A policy that only ever says "full ahead", one decision every 3 steps, to the end."""
+def _run(params, case, throttle=1.0):
+    """A policy that only ever says "full ahead" (or ``throttle``), one decision every 3 steps, to the end."""
     @jax.jit
     def run(case, key):
-        episode = decisions.run_episode(params, lambda s: jnp.array([0.0, 1.0]), reset_to(params, case, key),
+        episode = decisions.run_episode(params, lambda s: jnp.array([0.0, throttle]), reset_to(params, case, key),
                                         repeat=3, poses=True)
         return episode.final, episode.poses
 
@@ -141,6 +141,21 @@ def test_a_car_walled_off_from_its_spot_is_guided_round_the_wall_and_parks(tmp_p
     np.testing.assert_array_equal(lazy_poses, poses)
     stuck, _ = _run(jaxpark.make("perpendicular", **ENV).params, case)
     assert not bool(stuck.info["success"]) and not bool(stuck.info["collision"])   # rocks at the wall
+
+
+def test_a_car_that_stands_still_is_guided_without_a_back_off_and_parks(tmp_path):
+    # A policy that never moves is never held by the shield: no back-off, so only the stall
+    # (no Reeds-Shepp progress for STALL_DECISIONS decisions) hands it to the guide.
+    case = _walled_off(tmp_path)
+    final, poses = _run(jaxpark.make("perpendicular", guide=2, **ENV).params, case, throttle=0.0)
+    assert bool(final.info["success"]) and not bool(final.info["collision"])
+    # it stood still for the first STALL_DECISIONS decisions (3 steps each), then the guide drove it off
+    first_move = np.argmax(np.hypot(poses[:, 0] - poses[0, 0], poses[:, 1] - poses[0, 1]) > 1e-3)
+    assert first_move == 3 * guide.STALL_DECISIONS + 1
+    # without the guide it stands where it started until the time runs out
+    still, still_poses = _run(jaxpark.make("perpendicular", **ENV).params, case, throttle=0.0)
+    assert not bool(still.info["success"]) and bool(still.info["truncated"])
+    np.testing.assert_allclose(still_poses[:, :2], poses[:1, :2].repeat(len(still_poses), 0), atol=1e-6)
 
 
 def test_bad_guide_settings_are_refused():

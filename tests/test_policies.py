@@ -24,7 +24,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RECORDED = {
     "sac_perpendicular": ("perpendicular", 20),
     "sac_parallel": ("parallel", 20),
-    "sac_mixed": ("mixed", 18),
+    "sac_mixed": ("mixed", 19),
     "dqn_perpendicular": ("perpendicular", 18),
     "dqn_parallel": ("parallel", 14),
     "dqn_mixed": ("mixed", 10),
