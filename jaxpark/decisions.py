@@ -124,7 +124,7 @@ def drive_recorded(params: EnvParams, state: State, action, repeat: int = 1):
         info["backoffs"] = state.info["backoffs"] + started
         info["since_backoff"] = jnp.where(started, 0, state.info["since_backoff"] + 1)
     if params.guide:  # the move being driven, how much of it is left, the lattice as the guide raised it
-        info.update(guide_record(move, state, first, guided & ~finishing, finishing))
+        info.update(guide_record(move, state, first, finishing))
         first = first.replace(guide=move.value)
     first = first.replace(reward=reward.astype(jnp.float32), info=info)
     return first, poses, taken

@@ -270,10 +270,11 @@ def guide_decision(params, state, repeat: int):
     return state, step._replace(found=due & step.found)
 
 
-def guide_record(step: GuideStep, before, after, drove, finishing) -> dict:
+def guide_record(step: GuideStep, before, after, finishing) -> dict:
     """The guide's ``info`` entries after a decision from ``before`` to ``after`` in which it
-    ``drove`` (``bool[]``: it was due, found a move and the finish did not take over) or the
-    finish drove (``finishing``): the move, and whether the car has stalled."""
+    chose ``step`` and the finish drove or not (``finishing``, ``bool[]``; where it did, the guide
+    did not drive): the move, and whether the car has stalled."""
+    drove = step.found & ~finishing
     travelled = jnp.hypot(after.vehicle.x - before.vehicle.x, after.vehicle.y - before.vehicle.y)
     info = before.info
     rs = after.info["rs_dist"]
