@@ -92,12 +92,14 @@ def first_meeting(moving, moving_mask, lot, dt, static, feet, n_active, margin, 
 
     ``moving`` ``f32[M, 7]`` and ``moving_mask`` ``bool[M]`` are the pedestrians now; ``lot``,
     ``static`` and ``trig`` as in :func:`move_obstacles`. A loop over the steps that stops at the
-    first meeting (pedestrians do not interact, so later steps cannot change the answer)."""
+    first meeting (pedestrians do not interact, so later steps cannot change the answer), and
+    does not start in a lot without pedestrians."""
     moving_trig = None if trig is None else trig[1]
+    anyone = jnp.any(moving_mask)
 
     def go_on(carry):
         i, _, hit = carry
-        return (i < n_active) & ~hit
+        return anyone & (i < n_active) & ~hit
 
     def step(carry):
         i, m, _ = carry

@@ -743,20 +743,26 @@ def _candidates_one(start, goal, radius, k: int) -> Candidates:
     seg = jnp.where(jnp.abs(seg) < 100.0 * jnp.finfo(seg.dtype).eps, 0.0, seg)
     total = jnp.abs(seg).sum(-1)
     ok = ok & jnp.isfinite(total)
-    # Shortest first; equal lengths keep the fixed order (as shortest_path and all_paths).
-    order = jnp.argsort(jnp.where(ok, total, jnp.inf), stable=True)
-    ok, seg, total, types = ok[order], seg[order], total[order], jnp.asarray(_CANDIDATE_TYPES)[order]
-    # A candidate that repeats an earlier (shorter or equal) one, zero-length segments aside
-    # (e.g. L0 S+ L0 and R0 S+ R0), is dropped.
-    ct, cs = _drop_zero_segments(types, seg)
-    same = (ct[:, None] == ct[None]).all(-1) & (jnp.abs(cs[:, None] - cs[None]) <= _DEDUP_TOL).all(-1)
-    earlier = np.tri(N_CANDIDATES, k=-1, dtype=bool)  # [i, j]: j comes before i
-    valid = ok & ~(same & earlier & ok[None, :]).any(-1)
-    # The first k valid ones, in order (the rest: invalid).
-    rank = jnp.where(valid, jnp.cumsum(valid) - 1, -1)
-    hit = rank[None, :] == jnp.arange(k)[:, None]  # [k, N_CANDIDATES]
-    pick = jnp.argmax(hit, -1)
-    valid = hit.any(-1)
+    types = jnp.asarray(_CANDIDATE_TYPES)
+    # Shortest first; equal lengths keep the fixed order (as shortest_path and all_paths). No
+    # sort (slow on a CPU): the order is a comparison of every pair, and for k = 1 an argmin.
+    key = jnp.where(ok, total, jnp.inf)
+    if k == 1:  # the first in that order is never a repeat of an earlier one
+        pick = jnp.argmin(key)[None]
+        valid = ok[pick]
+    else:
+        index = np.arange(N_CANDIDATES)
+        before = (key[None, :] < key[:, None]) | ((key[None, :] == key[:, None]) & (index[None, :] < index[:, None]))
+        # A candidate that repeats an earlier (shorter or equal) one, zero-length segments aside
+        # (e.g. L0 S+ L0 and R0 S+ R0), is dropped.
+        ct, cs = _drop_zero_segments(types, seg)
+        same = (ct[:, None] == ct[None]).all(-1) & (jnp.abs(cs[:, None] - cs[None]) <= _DEDUP_TOL).all(-1)
+        kept = ok & ~(same & before & ok[None, :]).any(-1)     # [i]; before[i, j]: j comes before i
+        # The first k kept ones, in order (the rest: invalid).
+        rank = jnp.sum(before & kept[None, :], -1)
+        hit = kept[None, :] & (rank[None, :] == jnp.arange(k)[:, None])  # [k, N_CANDIDATES]
+        pick = jnp.argmax(hit, -1)
+        valid = hit.any(-1)
     return Candidates(
         types=jnp.where(valid[:, None], types[pick], SEG_S).astype(jnp.int32),
         lengths=jnp.where(valid[:, None], seg[pick] * radius, 0.0),

@@ -446,6 +446,19 @@ def test_jax_candidates_match_numpy_paths(planned):
     assert cand.valid.sum() >= 0.95 * N_PAIRS * K
 
 
+def test_one_candidate_and_fewer_candidates_are_the_first_of_more(planned):
+    """Asked for fewer candidates (k = 1 takes an argmin, no pairwise order), every pair gets
+    exactly the first ones of the K candidates, bit for bit."""
+    import jax
+
+    starts, goals, radii = _f32(planned["starts"], planned["goals"], planned["radii"])
+    for k in (1, 2):
+        fewer = jax.tree_util.tree_map(np.asarray, jax.jit(lambda a, b, r: rs.candidate_paths_jax(a, b, r, k))(
+            starts, goals, radii))
+        for name, got, want in zip(fewer._fields, fewer, planned["cand"]):
+            np.testing.assert_array_equal(got, want[:, :k], err_msg=f"k={k}, {name}")
+
+
 def test_jax_candidates_reach_the_goal(planned):
     """Every valid candidate, driven in float64 by path_end and in float32 by the JAX sampler,
     ends on the goal; the samples then repeat the end pose exactly."""
