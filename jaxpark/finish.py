@@ -162,17 +162,20 @@ def detour_paths(pose, goal, radius, detour: float, k: int = DETOUR_CANDIDATES) 
     return reeds_shepp.Candidates(types=flat(types), lengths=flat(lengths), length=flat(length), valid=flat(valid))
 
 
+def _skipped(search):
+    """What ``search`` (``None -> (Candidates, clear bool[n])``) gives where it is not run: ``n``
+    invalid, uncleared paths (the other side of a ``lax.cond``)."""
+    shapes = jax.eval_shape(search, None)
+    unused, clear_none = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
+    return unused._replace(length=jnp.full_like(unused.length, jnp.inf)), clear_none
+
+
 def _search(params, state, repeat: int) -> FinishPlan:
     case, car, vehicle = state.case, state.case.car, state.vehicle
     k, reach = params.finish_candidates, params.finish_reach
     pose = jnp.stack([vehicle.x, vehicle.y, vehicle.yaw])
     goal = parked_pose(car, case.spot)
     radius = car.min_turn_radius * RADIUS_SCALE
-    nearest = reeds_shepp.candidate_paths_jax(pose, nearest_parked_pose(car, case.spot, pose, params.strict_yaw),
-                                              radius, NEAREST_CANDIDATES)
-    in_spot = jnp.hypot(pose[0] - goal[0], pose[1] - goal[1]) <= NEAREST_REACH
-    cand = _concat(reeds_shepp.candidate_paths_jax(pose, goal, radius, k), nearest._replace(valid=nearest.valid & in_spot))
-
     n_check = reeds_shepp.n_samples_for(params.finish_reach, CHECK_STEP)
     static_map = case.static_map(state.box_trig)
 
@@ -182,19 +185,24 @@ def _search(params, state, repeat: int) -> FinishPlan:
         hits = static_map.hits(feet, params.finish_margin) & samples.mask
         return paths.valid & (paths.length <= reach) & ~jnp.any(hits, axis=-1)
 
-    clear = statically_clear(cand)
+    direct = reeds_shepp.candidate_paths_jax(pose, goal, radius, k)
+
+    def to_nearest(_):
+        paths = reeds_shepp.candidate_paths_jax(pose, nearest_parked_pose(car, case.spot, pose, params.strict_yaw),
+                                                radius, NEAREST_CANDIDATES)
+        return paths, statically_clear(paths)
+
+    # A real branch when one lot is driven: the paths to the nearest parked pose only within reach of it.
+    in_spot = jnp.hypot(pose[0] - goal[0], pose[1] - goal[1]) <= NEAREST_REACH
+    nearest, nearest_clear = jax.lax.cond(in_spot, to_nearest, lambda _: _skipped(to_nearest), None)
+    cand, clear = _concat(direct, nearest), jnp.concatenate([statically_clear(direct), nearest_clear])
     if params.finish_detour > 0.0:  # no path clear: one detour first, then Reeds-Shepp
         def with_detours(_):
             detours = detour_paths(pose, goal, radius, params.finish_detour)
             return detours, statically_clear(detours)
 
-        def direct_only(_):
-            shapes = jax.eval_shape(with_detours, None)
-            unused, clear_none = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
-            return unused._replace(length=jnp.full_like(unused.length, jnp.inf)), clear_none
-
         # A real branch when one lot is driven: the detours are built only when no path is clear.
-        detours, detour_clear = jax.lax.cond(jnp.any(clear), direct_only, with_detours, None)
+        detours, detour_clear = jax.lax.cond(jnp.any(clear), lambda _: _skipped(with_detours), with_detours, None)
         cand, clear = _concat(cand, detours), jnp.concatenate([clear, detour_clear])
 
     n_steps = params.finish_steps
