@@ -157,7 +157,7 @@ def detour_paths(pose, goal, radius, detour: float, k: int = DETOUR_CANDIDATES) 
     lengths = jnp.concatenate([jnp.broadcast_to(signed[:, None, None], (n, k, 1)), rest.lengths[..., :-1]], -1)
     valid = rest.valid & (rest.lengths[..., -1] == 0.0)
     length = jnp.where(valid, rest.length + detour, jnp.inf)
-    order = jnp.argsort(length.reshape(-1), stable=True)
+    order = reeds_shepp.stable_order(length.reshape(-1))
     flat = lambda a: a.reshape((n * k,) + a.shape[2:])[order]
     return reeds_shepp.Candidates(types=flat(types), lengths=flat(lengths), length=flat(length), valid=flat(valid))
 

@@ -91,6 +91,7 @@ __all__ = [
     "n_samples_for",
     "path_poses_jax",
     "path_controls_jax",
+    "stable_order",
 ]
 
 PI = math.pi
@@ -734,6 +735,25 @@ def _drop_zero_segments(types, segs):
             jnp.where(to, segs[..., None], 0.0).sum(-2))
 
 
+def sorts_before(key):
+    """``bool[n, n]``: ``[i, j]`` is whether ``key[j]`` comes before ``key[i]`` in ascending order,
+    ties in index order (a stable sort's order), from a comparison of every pair: for a short
+    ``key`` (JAX, ``f[n]``) far cheaper on a CPU than XLA's sort."""
+    import jax.numpy as jnp
+
+    index = jnp.arange(key.shape[-1])
+    return (key[None, :] < key[:, None]) | ((key[None, :] == key[:, None]) & (index[None, :] < index[:, None]))
+
+
+def stable_order(key):
+    """``jnp.argsort(key, stable=True)`` of a short ``f[n]`` (JAX) without a sort: each element's
+    rank is the number that come before it (:func:`sorts_before`)."""
+    import jax.numpy as jnp
+
+    rank = sorts_before(key).sum(-1)
+    return jnp.argmax(rank[None, :] == jnp.arange(key.shape[-1])[:, None], axis=-1)
+
+
 def _candidates_one(start, goal, radius, k: int) -> Candidates:
     import jax.numpy as jnp
 
@@ -751,8 +771,7 @@ def _candidates_one(start, goal, radius, k: int) -> Candidates:
         pick = jnp.argmin(key)[None]
         valid = ok[pick]
     else:
-        index = np.arange(N_CANDIDATES)
-        before = (key[None, :] < key[:, None]) | ((key[None, :] == key[:, None]) & (index[None, :] < index[:, None]))
+        before = sorts_before(key)
         # A candidate that repeats an earlier (shorter or equal) one, zero-length segments aside
         # (e.g. L0 S+ L0 and R0 S+ R0), is dropped.
         ct, cs = _drop_zero_segments(types, seg)

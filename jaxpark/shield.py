@@ -209,9 +209,7 @@ def _pedestrians_meet(car: Car, view: _MapView, pedestrians: Pedestrians, v, ste
     x, y, yaw = _arc_poses(jnp.tan(steer * car.max_steer) / car.wheelbase, s)
     c, si = jnp.cos(view.pose[2]), jnp.sin(view.pose[2])
     feet = car.footprint(view.pose[0] + c * x - si * y, view.pose[1] + si * x + c * y, view.pose[2] + yaw)
-    # A real branch when one lot is driven: a lot without pedestrians skips the prediction.
-    return jax.lax.cond(jnp.any(pedestrians.mask), lambda: pedestrians.meet(feet, n, dt, margin),
-                        lambda: jnp.zeros((), bool))
+    return pedestrians.meet(feet, n, dt, margin)     # a lot without pedestrians does not step through them
 
 
 def _sweep_meets(car: Car, returns, v, steer, throttle, max_speed, max_accel, dt, repeat: int,

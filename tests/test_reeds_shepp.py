@@ -459,6 +459,18 @@ def test_one_candidate_and_fewer_candidates_are_the_first_of_more(planned):
             np.testing.assert_array_equal(got, want[:, :k], err_msg=f"k={k}, {name}")
 
 
+def test_stable_order_is_a_stable_argsort():
+    """The pairwise order (:func:`rs.stable_order`) is ``argsort(stable=True)``, ties and inf included."""
+    import jax
+    import jax.numpy as jnp
+
+    rng = np.random.default_rng(3)
+    keys = rng.integers(0, 4, size=(200, 6)).astype(np.float32)
+    keys[rng.random(keys.shape) < 0.2] = np.inf
+    got = np.asarray(jax.jit(jax.vmap(rs.stable_order))(jnp.asarray(keys)))
+    np.testing.assert_array_equal(got, np.argsort(keys, axis=-1, kind="stable"))
+
+
 def test_jax_candidates_reach_the_goal(planned):
     """Every valid candidate, driven in float64 by path_end and in float32 by the JAX sampler,
     ends on the goal; the samples then repeat the end pose exactly."""
