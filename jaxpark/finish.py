@@ -43,6 +43,7 @@ import jax.numpy as jnp
 
 from jaxpark import geometry, reeds_shepp
 from jaxpark.pedestrians import Pedestrians
+from jaxpark.vehicle import bicycle_step
 
 FINISHES = ("none", "reeds_shepp")
 #: Paths are planned at this multiple of the car's minimum turning radius: at the radius itself
@@ -68,6 +69,10 @@ OVERSHOOT = 0.01
 YAW_SHARE = 0.5
 #: Reeds-Shepp candidates from the end of each detour (``finish_detour``).
 DETOUR_CANDIDATES = 1
+#: Poses checked per ``dt`` of the steps a finish drives (as ``check_trajectory`` interpolates them).
+DRIVEN_SUBSTEPS = 4
+#: m by which the footprint is inflated at the driven poses (they are exact, up to rounding).
+DRIVEN_MARGIN = 0.01
 
 
 class FinishPlan(NamedTuple):
@@ -162,6 +167,25 @@ def detour_paths(pose, goal, radius, detour: float, k: int = DETOUR_CANDIDATES) 
     return reeds_shepp.Candidates(types=flat(types), lengths=flat(lengths), length=flat(length), valid=flat(valid))
 
 
+def driven_poses(car, vehicle, actions, dt, max_speed, max_accel, substeps: int = DRIVEN_SUBSTEPS):
+    """The rear-axle poses ``f32[n * substeps + 1, 3]`` the car (``vehicle``, a
+    :class:`jaxpark.vehicle.VehicleState`) passes through when it drives ``actions`` ``f32[n, 2]``
+    (env actions, one per ``dt``) with the env's own bicycle: the start, then ``substeps`` poses
+    per step, linear in position and yaw along the shorter turn, the step's end last (the poses
+    ``jaxpark.trajectory.check_trajectory`` checks)."""
+    def step(v, action):
+        nxt = bicycle_step(car, v, jnp.clip(action, -1.0, 1.0), dt, max_speed, max_accel)
+        return nxt, jnp.stack([nxt.x, nxt.y, nxt.yaw])
+
+    start = jnp.stack([vehicle.x, vehicle.y, vehicle.yaw])
+    _, ends = jax.lax.scan(step, vehicle, actions)
+    begins = jnp.concatenate([start[None], ends[:-1]])
+    frac = jnp.arange(1, substeps + 1, dtype=jnp.float32) / substeps
+    turn = geometry.wrap_angle(ends[:, 2] - begins[:, 2])
+    between = begins[:, None, :] + (ends - begins).at[:, 2].set(turn)[:, None, :] * frac[:, None]
+    return jnp.concatenate([start[None], between.reshape(-1, 3)])
+
+
 def _skipped(search):
     """What ``search`` (``None -> (Candidates, clear bool[n])``) gives where it is not run: ``n``
     invalid, uncleared paths (the other side of a ``lax.cond``)."""
@@ -213,13 +237,19 @@ def _search(params, state, repeat: int) -> FinishPlan:
         plan = reeds_shepp.path_controls_jax(pose, cand.types[pick], cand.lengths[pick], radius, car.wheelbase,
                                              params.max_speed, params.max_accel, params.dt, n_steps,
                                              v0=vehicle.v, max_curvature=max_curvature, overshoot=OVERSHOOT)
-        ok = plan.feasible
+        steer = plan.steer / car.max_steer
+        throttle = plan.accel / params.max_accel
+        actions = jnp.clip(jnp.stack([steer, throttle], axis=-1), -1.0, 1.0)
+        # The poses the bicycle will drive, not the path's: a car that joins an arc at speed
+        # cuts it by centimetres, and the 0.1 m samples of the path do not see between steps.
+        driven = driven_poses(car, vehicle, actions, params.dt, params.max_speed, params.max_accel)
+        driven_feet = car.footprint(driven[:, 0], driven[:, 1], driven[:, 2])
+        moving = jnp.concatenate([jnp.zeros((1,), bool), jnp.repeat(plan.active, DRIVEN_SUBSTEPS)])  # not the start
+        ok = plan.feasible & ~jnp.any(static_map.hits(driven_feet, DRIVEN_MARGIN) & moving)
         if state.moving.shape[0]:  # a pedestrian predicted on the path: no finish this decision
             drive_feet = car.footprint(plan.pose[:, 0], plan.pose[:, 1], plan.pose[:, 2])
             ok = ok & ~Pedestrians.of(state).meet(drive_feet, plan.n_active, params.dt, PEDESTRIAN_MARGIN)
-        steer = plan.steer[:repeat] / car.max_steer
-        throttle = plan.accel[:repeat] / params.max_accel
-        return ok, jnp.clip(jnp.stack([steer, throttle], axis=-1), -1.0, 1.0)
+        return ok, actions[:repeat]
 
     def no_path(_):
         return jnp.zeros((), bool), jnp.zeros((repeat, 2), jnp.float32)
@@ -232,4 +262,5 @@ def _search(params, state, repeat: int) -> FinishPlan:
 
 
 __all__ = ["FINISHES", "RADIUS_SCALE", "CHECK_STEP", "PEDESTRIAN_MARGIN", "NEAREST_CANDIDATES", "DETOUR_CANDIDATES",
-           "FinishPlan", "control_steps", "parked_pose", "nearest_parked_pose", "detour_paths", "plan_finish"]
+           "DRIVEN_SUBSTEPS", "DRIVEN_MARGIN", "FinishPlan", "control_steps", "driven_poses", "parked_pose",
+           "nearest_parked_pose", "detour_paths", "plan_finish"]

@@ -389,3 +389,52 @@ def test_a_blocked_car_takes_a_detour_only_when_no_direct_path_is_clear():
             assert not any(ref.boxes_overlap(foot, box) for box in boxes)
             assert not ref.box_outside_lot(foot, 20.0, 20.0)
     assert taken >= 1
+
+
+def test_driven_poses_are_the_bicycle_s_steps_and_the_checker_s_substeps():
+    """Against the NumPy bicycle (tests/reference.py) and the checker's interpolation
+    (``trajectory.substep_poses``): every ``DRIVEN_SUBSTEPS``-th driven pose is the car's pose
+    after that many env steps, and the poses between are the ones ``check_trajectory`` checks."""
+    import reference as ref
+    from jaxpark.trajectory import Trajectory, substep_poses
+    from jaxpark.vehicle import VehicleState, car_preset
+
+    car, rc = car_preset("default"), ref.ref_car(car_preset("default"))
+    rng = np.random.default_rng(5)
+    drive = jax.jit(lambda v, a: finish.driven_poses(car, v, a, 0.1, 2.5, 2.0))
+    for _ in range(5):
+        x, y, yaw, v = rng.uniform([2, 2, -np.pi, -2.5], [18, 18, np.pi, 2.5])
+        actions = rng.uniform(-1.2, 1.2, (12, 2)).astype(np.float32)      # out of range too: clipped
+        got = np.asarray(drive(VehicleState(*map(jnp.float32, (x, y, yaw, v, 0.0))), jnp.asarray(actions)))
+        assert got.shape == (12 * finish.DRIVEN_SUBSTEPS + 1, 3)
+        poses = [(x, y, yaw, v)]
+        for a in actions:
+            nx, ny, nyaw, nv, _ = ref.bicycle_step(rc, *poses[-1], a)
+            poses.append((nx, ny, nyaw, nv))
+        poses = np.asarray(poses)
+        np.testing.assert_allclose(got[::finish.DRIVEN_SUBSTEPS, :2], poses[:, :2], atol=2e-4)
+        assert np.abs(geometry.wrap_angle(got[::finish.DRIVEN_SUBSTEPS, 2] - poses[:, 2])).max() < 1e-4
+        traj = Trajectory(t=np.arange(13) * 0.1, x=poses[:, 0], y=poses[:, 1], yaw=poses[:, 2], v=poses[:, 3],
+                          steer=np.zeros(13), success=False, collision=False, method="test")
+        xs, ys, yaws, _ = substep_poses(traj, finish.DRIVEN_SUBSTEPS)
+        np.testing.assert_allclose(got[:, 0], xs, atol=2e-4)
+        np.testing.assert_allclose(got[:, 1], ys, atol=2e-4)
+        assert np.abs(geometry.wrap_angle(got[:, 2] - yaws)).max() < 1e-4
+
+
+def test_a_finish_whose_driven_steps_would_touch_an_obstacle_is_not_taken(tmp_path):
+    """The path is checked with ``finish_margin`` every 0.1 m, and the steps the car will drive
+    once more with ``DRIVEN_MARGIN`` (a car that joins an arc at speed cuts it by centimetres).
+    With ``finish_margin = 0``, a post 5 mm beside the straight reverse lets the path through,
+    the driven steps do not: no finish. 2 cm beside it, both are clear and the car parks."""
+    env = _env(finish_margin=0.0)
+    half = 0.5 * float(env.params.car.width)
+    for gap, taken in ((0.005, False), (0.02, True)):
+        post = {"x": 10.0 + half + gap + 0.1, "y": 5.5, "yaw": 0.0, "length": 0.2, "width": 0.6}
+        state = _state(tmp_path, env, obstacles=[post])
+        plan = _plan(env.params, state)
+        assert bool(plan.found) is taken, gap
+        if taken:
+            assert int(plan.candidate) == 0
+            ep = _episode(env, state)
+            assert bool(ep.final.info["success"]) and not bool(ep.final.info["collision"])
