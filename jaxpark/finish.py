@@ -12,6 +12,11 @@ instead of needing an S-bend that touches a neighbour):
 - **static**: the footprint, inflated by ``finish_margin`` on every side, every 0.1 m of the path
   against the lot's static boxes and walls (the map Hybrid A* gets: a cone between two LiDAR
   rays is on it);
+- **driven**: the path taken (the shortest clear one) once more, as the car will drive it: the
+  env's own bicycle at the path's per-``dt`` speed and steering (:func:`driven_poses`), at
+  ``DRIVEN_SUBSTEPS`` poses per step, inflated by ``DRIVEN_MARGIN`` against the same map (a car
+  that joins an arc at speed cuts it by centimetres, and the path's samples do not see between
+  the steps, which ``check_trajectory`` interpolates);
 - **moving**: the footprint at every ``dt`` of the speed profile the car will drive against the
   moving obstacles predicted by the simulator's own motion law
   (:meth:`jaxpark.pedestrians.Pedestrians.meet`), each inflated by ``PEDESTRIAN_MARGIN``.
@@ -22,7 +27,8 @@ or a right arc, then one of the ``DETOUR_CANDIDATES`` shortest Reeds-Shepp paths
 checked the same way. A car wedged beside a neighbour, whose every direct path swings a corner
 into it, backs off or pulls forward first.
 
-The first statically clear path is driven if no pedestrian is predicted on it: the decision's
+The first statically clear path is driven if its driven steps are clear too and no pedestrian
+is predicted on it (otherwise the policy drives this decision): the decision's
 ``repeat`` steps get that path's per-``dt`` steering and throttle
 (:func:`jaxpark.reeds_shepp.path_controls_jax`, from the car's pose and speed), in place of the
 policy's action and without the shield (the path is checked against
@@ -43,7 +49,6 @@ import jax.numpy as jnp
 
 from jaxpark import geometry, reeds_shepp
 from jaxpark.pedestrians import Pedestrians
-from jaxpark.vehicle import bicycle_step
 
 FINISHES = ("none", "reeds_shepp")
 #: Paths are planned at this multiple of the car's minimum turning radius: at the radius itself
@@ -167,23 +172,25 @@ def detour_paths(pose, goal, radius, detour: float, k: int = DETOUR_CANDIDATES) 
     return reeds_shepp.Candidates(types=flat(types), lengths=flat(lengths), length=flat(length), valid=flat(valid))
 
 
-def driven_poses(car, vehicle, actions, dt, max_speed, max_accel, substeps: int = DRIVEN_SUBSTEPS):
-    """The rear-axle poses ``f32[n * substeps + 1, 3]`` the car (``vehicle``, a
-    :class:`jaxpark.vehicle.VehicleState`) passes through when it drives ``actions`` ``f32[n, 2]``
-    (env actions, one per ``dt``) with the env's own bicycle: the start, then ``substeps`` poses
-    per step, linear in position and yaw along the shorter turn, the step's end last (the poses
-    ``jaxpark.trajectory.check_trajectory`` checks)."""
-    def step(v, action):
-        nxt = bicycle_step(car, v, jnp.clip(action, -1.0, 1.0), dt, max_speed, max_accel)
-        return nxt, jnp.stack([nxt.x, nxt.y, nxt.yaw])
-
-    start = jnp.stack([vehicle.x, vehicle.y, vehicle.yaw])
-    _, ends = jax.lax.scan(step, vehicle, actions)
-    begins = jnp.concatenate([start[None], ends[:-1]])
+def driven_poses(car, pose, speed, steer, dt, substeps: int = DRIVEN_SUBSTEPS):
+    """The rear-axle poses ``f32[n * substeps + 1, 3]`` the env's bicycle
+    (:func:`jaxpark.vehicle.bicycle_step`) passes through from ``pose`` ``f32[3]`` when its speed
+    after the update of step ``t`` is ``speed[t]`` (m/s) and its steering ``steer[t]`` (rad), ``f32[n]``
+    each (a :class:`jaxpark.reeds_shepp.PathControls`' ``speed`` and ``steer``): the start, then
+    ``substeps`` poses per step, linear in position and yaw, the step's end last (the poses
+    ``jaxpark.trajectory.check_trajectory`` checks). Cumulative sums, not a loop of ``n`` steps:
+    the heading turns by an amount that does not depend on it, and the axle moves along the
+    heading before the turn. The yaw is not wrapped."""
+    turn = speed * dt * jnp.tan(steer) / car.wheelbase
+    yaw = pose[2] + jnp.cumsum(turn)
+    before = jnp.concatenate([pose[2:3], yaw[:-1]])
+    x = pose[0] + jnp.cumsum(speed * dt * jnp.cos(before))
+    y = pose[1] + jnp.cumsum(speed * dt * jnp.sin(before))
+    ends = jnp.stack([x, y, yaw], axis=-1)
+    begins = jnp.concatenate([pose[None], ends[:-1]])
     frac = jnp.arange(1, substeps + 1, dtype=jnp.float32) / substeps
-    turn = geometry.wrap_angle(ends[:, 2] - begins[:, 2])
-    between = begins[:, None, :] + (ends - begins).at[:, 2].set(turn)[:, None, :] * frac[:, None]
-    return jnp.concatenate([start[None], between.reshape(-1, 3)])
+    between = begins[:, None, :] + (ends - begins)[:, None, :] * frac[:, None]
+    return jnp.concatenate([pose[None], between.reshape(-1, 3)])
 
 
 def _skipped(search):
@@ -242,7 +249,7 @@ def _search(params, state, repeat: int) -> FinishPlan:
         actions = jnp.clip(jnp.stack([steer, throttle], axis=-1), -1.0, 1.0)
         # The poses the bicycle will drive, not the path's: a car that joins an arc at speed
         # cuts it by centimetres, and the 0.1 m samples of the path do not see between steps.
-        driven = driven_poses(car, vehicle, actions, params.dt, params.max_speed, params.max_accel)
+        driven = driven_poses(car, pose, plan.speed, plan.steer, params.dt)
         driven_feet = car.footprint(driven[:, 0], driven[:, 1], driven[:, 2])
         moving = jnp.concatenate([jnp.zeros((1,), bool), jnp.repeat(plan.active, DRIVEN_SUBSTEPS)])  # not the start
         ok = plan.feasible & ~jnp.any(static_map.hits(driven_feet, DRIVEN_MARGIN) & moving)

@@ -392,33 +392,43 @@ def test_a_blocked_car_takes_a_detour_only_when_no_direct_path_is_clear():
 
 
 def test_driven_poses_are_the_bicycle_s_steps_and_the_checker_s_substeps():
-    """Against the NumPy bicycle (tests/reference.py) and the checker's interpolation
-    (``trajectory.substep_poses``): every ``DRIVEN_SUBSTEPS``-th driven pose is the car's pose
-    after that many env steps, and the poses between are the ones ``check_trajectory`` checks."""
-    import reference as ref
-    from jaxpark.trajectory import Trajectory, substep_poses
-    from jaxpark.vehicle import VehicleState, car_preset
+    """Against the NumPy bicycle (tests/reference.py) stepped one ``dt`` at a time and the
+    checker's interpolation (``trajectory.substep_poses``): every ``DRIVEN_SUBSTEPS``-th driven
+    pose is the car's pose after that many env steps under the actions that give the speeds and
+    steering angles asked for, and the poses between are the ones ``check_trajectory`` checks."""
+    import inspect
 
+    import reference as ref
+    from jaxpark.trajectory import Trajectory, check_trajectory, substep_poses
+    from jaxpark.vehicle import car_preset
+
+    assert finish.DRIVEN_SUBSTEPS == inspect.signature(check_trajectory).parameters["substeps"].default
     car, rc = car_preset("default"), ref.ref_car(car_preset("default"))
+    dt, max_accel, n = 0.1, 2.0, 40
+    drive = jax.jit(lambda pose, speed, steer: finish.driven_poses(car, pose, speed, steer, dt))
     rng = np.random.default_rng(5)
-    drive = jax.jit(lambda v, a: finish.driven_poses(car, v, a, 0.1, 2.5, 2.0))
     for _ in range(5):
-        x, y, yaw, v = rng.uniform([2, 2, -np.pi, -2.5], [18, 18, np.pi, 2.5])
-        actions = rng.uniform(-1.2, 1.2, (12, 2)).astype(np.float32)      # out of range too: clipped
-        got = np.asarray(drive(VehicleState(*map(jnp.float32, (x, y, yaw, v, 0.0))), jnp.asarray(actions)))
-        assert got.shape == (12 * finish.DRIVEN_SUBSTEPS + 1, 3)
-        poses = [(x, y, yaw, v)]
-        for a in actions:
-            nx, ny, nyaw, nv, _ = ref.bicycle_step(rc, *poses[-1], a)
-            poses.append((nx, ny, nyaw, nv))
+        x, y, yaw, v0 = rng.uniform([2, 2, -np.pi, -2.5], [18, 18, np.pi, 2.5])
+        # A speed profile the env can drive (|dv| <= max_accel dt, |v| <= max_speed), through a
+        # gear change, and steering anywhere in the car's range.
+        speed = np.clip(v0 + np.cumsum(rng.uniform(-1, 1, n) * max_accel * dt), -2.5, 2.5)
+        steer = rng.uniform(-1, 1, n) * float(car.max_steer)
+        got = np.asarray(drive(jnp.asarray([x, y, yaw], jnp.float32), jnp.asarray(speed, jnp.float32),
+                               jnp.asarray(steer, jnp.float32)))
+        assert got.shape == (n * finish.DRIVEN_SUBSTEPS + 1, 3)
+        poses, v = [(x, y, yaw)], v0
+        for t in range(n):
+            action = (steer[t] / float(car.max_steer), (speed[t] - v) / (max_accel * dt))
+            px, py, pyaw, v, _ = ref.bicycle_step(rc, *poses[-1], v, action, dt=dt, max_accel=max_accel)
+            poses.append((px, py, pyaw))
         poses = np.asarray(poses)
-        np.testing.assert_allclose(got[::finish.DRIVEN_SUBSTEPS, :2], poses[:, :2], atol=2e-4)
+        np.testing.assert_allclose(got[::finish.DRIVEN_SUBSTEPS, :2], poses[:, :2], atol=1e-4)
         assert np.abs(geometry.wrap_angle(got[::finish.DRIVEN_SUBSTEPS, 2] - poses[:, 2])).max() < 1e-4
-        traj = Trajectory(t=np.arange(13) * 0.1, x=poses[:, 0], y=poses[:, 1], yaw=poses[:, 2], v=poses[:, 3],
-                          steer=np.zeros(13), success=False, collision=False, method="test")
+        traj = Trajectory(t=np.arange(n + 1) * dt, x=poses[:, 0], y=poses[:, 1], yaw=poses[:, 2],
+                          v=np.zeros(n + 1), steer=np.zeros(n + 1), success=False, collision=False, method="test")
         xs, ys, yaws, _ = substep_poses(traj, finish.DRIVEN_SUBSTEPS)
-        np.testing.assert_allclose(got[:, 0], xs, atol=2e-4)
-        np.testing.assert_allclose(got[:, 1], ys, atol=2e-4)
+        np.testing.assert_allclose(got[:, 0], xs, atol=1e-4)
+        np.testing.assert_allclose(got[:, 1], ys, atol=1e-4)
         assert np.abs(geometry.wrap_angle(got[:, 2] - yaws)).max() < 1e-4
 
 
