@@ -244,19 +244,18 @@ def _search(params, state, repeat: int) -> FinishPlan:
         plan = reeds_shepp.path_controls_jax(pose, cand.types[pick], cand.lengths[pick], radius, car.wheelbase,
                                              params.max_speed, params.max_accel, params.dt, n_steps,
                                              v0=vehicle.v, max_curvature=max_curvature, overshoot=OVERSHOOT)
-        steer = plan.steer / car.max_steer
-        throttle = plan.accel / params.max_accel
-        actions = jnp.clip(jnp.stack([steer, throttle], axis=-1), -1.0, 1.0)
         # The poses the bicycle will drive, not the path's: a car that joins an arc at speed
         # cuts it by centimetres, and the 0.1 m samples of the path do not see between steps.
         driven = driven_poses(car, pose, plan.speed, plan.steer, params.dt)
         driven_feet = car.footprint(driven[:, 0], driven[:, 1], driven[:, 2])
-        moving = jnp.concatenate([jnp.zeros((1,), bool), jnp.repeat(plan.active, DRIVEN_SUBSTEPS)])  # not the start
-        ok = plan.feasible & ~jnp.any(static_map.hits(driven_feet, DRIVEN_MARGIN) & moving)
+        under_way = jnp.concatenate([jnp.zeros((1,), bool), jnp.repeat(plan.active, DRIVEN_SUBSTEPS)])  # not the start
+        ok = plan.feasible & ~jnp.any(static_map.hits(driven_feet, DRIVEN_MARGIN) & under_way)
         if state.moving.shape[0]:  # a pedestrian predicted on the path: no finish this decision
             drive_feet = car.footprint(plan.pose[:, 0], plan.pose[:, 1], plan.pose[:, 2])
             ok = ok & ~Pedestrians.of(state).meet(drive_feet, plan.n_active, params.dt, PEDESTRIAN_MARGIN)
-        return ok, actions[:repeat]
+        steer = plan.steer[:repeat] / car.max_steer
+        throttle = plan.accel[:repeat] / params.max_accel
+        return ok, jnp.clip(jnp.stack([steer, throttle], axis=-1), -1.0, 1.0)
 
     def no_path(_):
         return jnp.zeros((), bool), jnp.zeros((repeat, 2), jnp.float32)
