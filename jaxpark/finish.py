@@ -186,10 +186,9 @@ def driven_poses(car, pose, speed, steer, dt, substeps: int = DRIVEN_SUBSTEPS):
     before = jnp.concatenate([pose[2:3], yaw[:-1]])
     x = pose[0] + jnp.cumsum(speed * dt * jnp.cos(before))
     y = pose[1] + jnp.cumsum(speed * dt * jnp.sin(before))
-    ends = jnp.stack([x, y, yaw], axis=-1)
-    begins = jnp.concatenate([pose[None], ends[:-1]])
+    nodes = jnp.concatenate([pose[None], jnp.stack([x, y, yaw], axis=-1)])     # the start, then each step's end
     frac = jnp.arange(1, substeps + 1, dtype=jnp.float32) / substeps
-    between = begins[:, None, :] + (ends - begins)[:, None, :] * frac[:, None]
+    between = nodes[:-1, None, :] + jnp.diff(nodes, axis=0)[:, None, :] * frac[:, None]
     return jnp.concatenate([pose[None], between.reshape(-1, 3)])
 
 
